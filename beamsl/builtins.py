@@ -1,0 +1,166 @@
+"""The one table of builtin functions: signatures, meaning and OpenCL spelling.
+
+The checker resolves overloads from it, the interpreter and the constant folder call
+``Overload.impl`` (float64 NumPy, see ``semantics``), the code generator reads
+``Overload.cl`` and ``beamslc info`` lists what a shader uses.
+
+``cl`` is the OpenCL function; a name starting with ``bsl_`` is a runtime function that
+exists as ``<name>_s`` (scalar) and ``<name>_v`` (lanes).  ``componentwise`` builtins on
+colours/vectors are applied to each component by the code generator and act on the
+whole (3, ...) array in NumPy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import noise as _noise
+from . import semantics as sem
+from .types import Type
+
+F, I, C, V, B, S = Type.FLOAT, Type.INT, Type.COLOR, Type.VECTOR, Type.BOOL, Type.STRING
+GEN = (F, C, V)
+TYPE_CODE = {F: "f", I: "i", C: "c", V: "v", B: "b", S: "s", Type.VOID: "void"}
+
+
+@dataclass(frozen=True)
+class Overload:
+    name: str
+    ret: Type
+    args: tuple[Type, ...]
+    impl: Callable | None
+    cl: str
+    componentwise: bool = False
+    variadic: Type | None = None  # trailing repeated argument type (spline knots)
+    runtime: str | None = None  # runtime/*.cl file needed, besides math.cl
+    foldable: bool = True
+    help: str = ""
+
+    def signature(self) -> str:
+        args = [str(a) for a in self.args]
+        if self.variadic is not None:
+            args.append(f"{self.variadic}...")
+        return f"{self.ret} {self.name}({', '.join(args)})"
+
+
+BUILTINS: dict[str, list[Overload]] = {}
+
+
+def _add(name: str, ret: Type, args: tuple[Type, ...], impl: Callable | None, cl: str,
+         **kw) -> None:
+    BUILTINS.setdefault(name, []).append(Overload(name, ret, args, impl, cl, **kw))
+
+
+def _gen1(name: str, impl: Callable, cl: str, help: str, int_too: Callable | None = None,
+          int_cl: str | None = None) -> None:
+    if int_too is not None:
+        _add(name, I, (I,), int_too, int_cl or cl, componentwise=True, help=help)
+    for t in GEN:
+        _add(name, t, (t,), impl, cl, componentwise=True, help=help)
+
+
+def _gen2(name: str, impl: Callable, cl: str, help: str) -> None:
+    for t in GEN:
+        _add(name, t, (t, t), impl, cl, componentwise=True, help=help)
+    for t in (C, V):
+        _add(name, t, (t, F), impl, cl, componentwise=True, help=help)
+
+
+_gen1("sin", np.sin, "sin", "sine (radians)")
+_gen1("cos", np.cos, "cos", "cosine (radians)")
+_gen1("tan", np.tan, "tan", "tangent (radians)")
+_gen1("asin", sem.asin_, "bsl_asin", "arc sine; argument clamped to [-1, 1]")
+_gen1("acos", sem.acos_, "bsl_acos", "arc cosine; argument clamped to [-1, 1]")
+_gen1("atan", np.arctan, "atan", "arc tangent")
+_gen1("sinh", np.sinh, "sinh", "hyperbolic sine")
+_gen1("cosh", np.cosh, "cosh", "hyperbolic cosine")
+_gen1("tanh", np.tanh, "tanh", "hyperbolic tangent")
+_gen1("exp", sem.exp_, "bsl_exp", "e^x, saturating at e^88")
+_gen1("exp2", sem.exp2_, "bsl_exp2", "2^x, saturating at e^88")
+_gen1("log", sem.log_, "bsl_log", "natural log of max(x, FLT_MIN)")
+_gen1("log2", sem.log2_, "bsl_log2", "base-2 log of max(x, FLT_MIN)")
+_gen1("log10", sem.log10_, "bsl_log10", "base-10 log of max(x, FLT_MIN)")
+_gen1("sqrt", sem.sqrt_, "bsl_sqrt", "square root; 0 for x < 0")
+_gen1("inversesqrt", sem.inversesqrt_, "bsl_inversesqrt", "1/sqrt(x); 0 for x <= 0")
+_gen1("abs", np.abs, "fabs", "absolute value", int_too=np.abs, int_cl="abs")
+_gen1("floor", np.floor, "floor", "round down")
+_gen1("ceil", np.ceil, "ceil", "round up")
+_gen1("round", sem.round_, "round", "round half away from zero")
+_gen1("trunc", np.trunc, "trunc", "round toward zero")
+_gen1("fract", sem.fract_, "bsl_fract", "x - floor(x)")
+_gen1("sign", sem.sign_, "sign", "-1, 0 or 1")
+_gen1("radians", np.radians, "radians", "degrees to radians")
+_gen1("degrees", np.degrees, "degrees", "radians to degrees")
+
+_gen2("pow", sem.pow_, "bsl_pow", "x^y with defined edges: pow(0,0)=1, pow(neg, non-integer)=0")
+_gen2("atan2", sem.atan2_, "atan2", "arc tangent of y/x in (-pi, pi]; atan2(0,0)=0")
+_gen2("fmod", sem.fmod_, "bsl_fmod", "C remainder (sign of x); 0 when y == 0")
+_gen2("mod", sem.mod_, "bsl_mod", "x - y*floor(x/y); 0 when y == 0")
+_gen2("min", np.minimum, "fmin", "smaller of two")
+_gen2("max", np.maximum, "fmax", "larger of two")
+_gen2("step", sem.step_, "step", "0 if x < edge else 1 (arguments: edge, x)")
+_add("min", I, (I, I), np.minimum, "min", componentwise=True, help="smaller of two")
+_add("max", I, (I, I), np.maximum, "max", componentwise=True, help="larger of two")
+
+for _t in GEN:
+    _add("clamp", _t, (_t, _t, _t), sem.clamp_, "bsl_clamp", componentwise=True,
+         help="min(max(x, lo), hi)")
+    _add("mix", _t, (_t, _t, _t), sem.mix_, "mix", componentwise=True,
+         help="a + (b - a) * t")
+    _add("smoothstep", _t, (_t, _t, _t), sem.smoothstep_, "bsl_smoothstep",
+         componentwise=True, help="Hermite step from e0 to e1 (step where e0 == e1)")
+for _t in (C, V):
+    _add("clamp", _t, (_t, F, F), sem.clamp_, "bsl_clamp", componentwise=True,
+         help="min(max(x, lo), hi)")
+    _add("mix", _t, (_t, _t, F), sem.mix_, "mix", componentwise=True, help="a + (b - a) * t")
+    _add("smoothstep", _t, (F, F, _t), sem.smoothstep_, "bsl_smoothstep",
+         componentwise=True, help="Hermite step from e0 to e1")
+_add("clamp", I, (I, I, I), sem.iclamp, "clamp", componentwise=True, help="min(max(x, lo), hi)")
+
+for _t in (V, C):
+    _add("dot", F, (_t, _t), sem.dot_, "dot", help="dot product")
+    _add("length", F, (_t,), sem.length_, "length", help="Euclidean length")
+_add("cross", V, (V, V), sem.cross_, "cross", help="cross product")
+_add("distance", F, (V, V), sem.distance_, "distance", help="distance between points")
+_add("normalize", V, (V,), sem.normalize_, "normalize", help="unit vector; 0 for 0")
+_add("luminance", F, (C,), sem.luminance_, "luminance", help="Rec.709 luminance")
+_add("isnan", B, (F,), sem.isnan_, "isnan", help="true for NaN")
+_add("isinf", B, (F,), sem.isinf_, "isinf", help="true for +-infinity")
+_add("isfinite", B, (F,), sem.isfinite_, "isfinite", help="neither NaN nor infinite")
+
+_add("noise", F, (F,), _noise.noise1, "bsl_noise1", runtime="noise.cl",
+     help="gradient noise in [0, 1] (0.5 at integers)")
+_add("noise", F, (V,), _noise.noise3, "bsl_noise3", runtime="noise.cl",
+     help="3D gradient noise in [0, 1]")
+_add("snoise", F, (F,), _noise.snoise1, "bsl_snoise1", runtime="noise.cl",
+     help="signed gradient noise in [-1, 1]")
+_add("snoise", F, (V,), _noise.snoise3, "bsl_snoise3", runtime="noise.cl",
+     help="signed 3D gradient noise in [-1, 1]")
+_add("cellnoise", F, (F,), _noise.cellnoise1, "bsl_cellnoise1", runtime="noise.cl",
+     help="value in [0, 1) constant on unit cells")
+_add("cellnoise", F, (V,), _noise.cellnoise3, "bsl_cellnoise3", runtime="noise.cl",
+     help="value in [0, 1) constant on unit cells")
+_add("hash", F, (I,), _noise.hash1, "bsl_hash1", runtime="noise.cl",
+     help="random number in [0, 1) from an int (e.g. beamID)")
+_add("hash", F, (I, I), _noise.hash2, "bsl_hash2", runtime="noise.cl",
+     help="random number in [0, 1) from two ints")
+
+# Lookups whose first argument names a scene resource: implemented by the
+# interpreter and code generator directly (impl None, not foldable).
+_add("tex", C, (S, F), None, "bsl_tex", runtime="texture.cl", foldable=False,
+     help="1D texture lookup, s in [0,1], linear filtering, the texture's wrap mode")
+_add("spline", F, (S, F), None, "bsl_spline", variadic=F, runtime="spline.cl",
+     help="spline(basis, t, knots...): catmull-rom, linear, constant, bspline, monotone-cubic")
+_add("spline", C, (S, F), None, "bsl_spline", variadic=C, runtime="spline.cl",
+     help="colour spline(basis, t, knots...)")
+
+
+def lookup(name: str) -> list[Overload]:
+    """All overloads of a builtin, or [] if there is no builtin of that name."""
+    return BUILTINS.get(name, [])
+
+
+def all_signatures() -> list[str]:
+    return [o.signature() for name in sorted(BUILTINS) for o in BUILTINS[name]]

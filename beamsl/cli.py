@@ -1,0 +1,285 @@
+"""``beamslc``: check, inspect, compile and render beam shaders.
+
+Exit status: 0 success, 1 errors in the input (diagnostics printed), 2 bad usage.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from .diagnostics import BeamslError, CompileError, diagnostics_json, format_diagnostic
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-I", dest="include", action="append", default=[], metavar="DIR",
+                   help="add DIR to the #include search path")
+    p.add_argument("-D", dest="defines", action="append", default=[], metavar="NAME[=VAL]",
+                   help="define a preprocessor macro")
+    p.add_argument("-W", dest="warnings", action="append", default=[], metavar="CODE",
+                   help="silence warning CODE (e.g. -W W001); -Wall silences all")
+    p.add_argument("-Werror", dest="werror", action="store_true", help="treat warnings as errors")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="beamslc", description="The beamsl shading-language "
+                                 "compiler and photon-beam renderer.")
+    ap.add_argument("--version", action="version", version="beamslc 0.1.0")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("check", help="parse and type-check shaders")
+    p.add_argument("files", nargs="+", metavar="FILE.bsl")
+    p.add_argument("--json", action="store_true", help="print diagnostics as JSON")
+    _common(p)
+
+    p = sub.add_parser("info", help="list a shader's parameters, attributes, textures, builtins")
+    p.add_argument("file", metavar="FILE.bsl")
+    p.add_argument("--json", action="store_true", help="print as JSON")
+    _common(p)
+
+    p = sub.add_parser("compile", help="compile a shader to OpenCL C")
+    p.add_argument("file", metavar="FILE.bsl")
+    p.add_argument("-o", dest="output", metavar="OUT.cl", help="write here (default: stdout)")
+    p.add_argument("-E", "--emit", default="cl", choices=["ast", "ir", "opt-ir", "cl"],
+                   help="what to print: parsed AST, typed IR, optimised IR or OpenCL C")
+    p.add_argument("--scene", metavar="SCENE.json", help="specialise for this scene's values")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    p.add_argument("-O0", dest="opt0", action="store_true", help="no specialisation")
+    p.add_argument("--lanes", type=int, default=16, choices=[1, 4, 8, 16])
+    _common(p)
+
+    p = sub.add_parser("render", help="render a scene file to an image")
+    p.add_argument("scene", metavar="SCENE.json")
+    p.add_argument("-o", dest="output", metavar="OUT.exr",
+                   help="image to write (.exr linear; .png/.jpg/.tif sRGB)")
+    p.add_argument("--shader", metavar="FILE.bsl", help="use this shader instead of the scene's")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a shader parameter (repeatable)")
+    p.add_argument("--size", metavar="WxH", help="override the resolution")
+    p.add_argument("--backend", default="opencl", choices=["opencl", "interp"])
+    p.add_argument("--device", metavar="P[:D]|NAME",
+                   help="OpenCL device (default: $BEAMSL_DEVICE or the first)")
+    p.add_argument("--lanes", type=int, choices=[1, 4, 8, 16])
+    p.add_argument("--no-binning", action="store_true", help="test every beam at every pixel")
+    p.add_argument("-O0", dest="opt0", action="store_true", help="no specialisation")
+    p.add_argument("--half", dest="dtype", action="store_const", const="half", default="half",
+                   help="EXR pixels as half floats (default)")
+    p.add_argument("--float", dest="dtype", action="store_const", const="float",
+                   help="EXR pixels as 32-bit floats")
+    p.add_argument("--debugnan", action="store_true",
+                   help="report the first pixel and beam that produce NaN or Inf")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    _common(p)
+    return ap
+
+
+def _defines(items: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for d in items:
+        name, _, val = d.partition("=")
+        out[name] = val if val else "1"
+    return out
+
+
+def _params(items: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        name, eq, val = item.partition("=")
+        if not eq or not name:
+            raise BeamslError(f"--param needs NAME=VALUE, got '{item}'")
+        v: Any = val
+        try:
+            v = json.loads(val)
+        except ValueError:
+            pass
+        out[name] = v
+    return out
+
+
+def _compile(args: argparse.Namespace, path: str):
+    from .compiler import compile as bsl_compile
+    return bsl_compile(Path(path), defines=_defines(args.defines), include=args.include,
+                       disabled_warnings=[w.upper() for w in args.warnings],
+                       werror=args.werror)
+
+
+def _print_diags(diags, sources, as_json: bool) -> None:
+    if as_json:
+        print(diagnostics_json(diags))
+        return
+    for d in diags:
+        print(format_diagnostic(d, sources), file=sys.stderr)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    status = 0
+    all_diags = []
+    for f in args.files:
+        try:
+            sh = _compile(args, f)
+            all_diags += sh.diagnostics
+            if not args.json:
+                _print_diags(sh.diagnostics, sh.sources, False)
+        except CompileError as exc:
+            status = 1
+            all_diags += exc.diagnostics
+            if not args.json:
+                _print_diags(exc.diagnostics, exc.sources, False)
+    if args.json:
+        print(diagnostics_json(all_diags))
+    return status
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    sh = _compile(args, args.file)
+    _print_diags(sh.diagnostics, sh.sources, False)
+    info = sh.info()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"shader {info['name']} ({info['file']})")
+    for title, items in (("parameters", info["parameters"]), ("attributes", info["attributes"])):
+        print(f"  {title}:" + ("" if items else " none"))
+        for p in items:
+            flags = " interactive" if p["interactive"] else ""
+            meta = {k: v for k, v in p["metadata"].items() if k != "interactive"}
+            print(f"    {p['type']} {p['name']} = {p['default']!r}{flags}"
+                  + (f"  {meta}" if meta else ""))
+    print(f"  defines: {', '.join(info['outputs_defined']) or 'nothing'}"
+          f"; physically-based: {', '.join(info['outputs_physical']) or 'nothing'}")
+    print(f"  textures: {', '.join(info['textures']) or 'none'}")
+    print(f"  builtins: {', '.join(info['builtins']) or 'none'}")
+    print(f"  globals: {', '.join(info['globals']) or 'none'}")
+    return 0
+
+
+def cmd_compile(args: argparse.Namespace) -> int:
+    from .optimise import Specialisation
+    from .printer import body_text, program_text
+    sh = _compile(args, args.file)
+    _print_diags(sh.diagnostics, sh.sources, False)
+    spec = None
+    if not args.opt0:
+        values: dict[str, Any] = {}
+        scene: dict[str, Any] = {}
+        if args.scene:
+            from .render import resolve_params, scene_globals
+            from .scene import load_scene
+            sc = load_scene(args.scene, {"shader": args.file})
+            values = resolve_params(sh, {**sc.params, **_params(args.param)})
+            scene = scene_globals(sc.medium, sc.options)
+        elif args.param:
+            from .render import resolve_params
+            values = resolve_params(sh, _params(args.param))
+        interactive = {p.name for p in sh.decl.params if p.interactive}
+        spec = Specialisation({k: v for k, v in values.items() if k not in interactive},
+                              scene, interactive)
+    if args.emit == "ast":
+        text = program_text(sh.program, typed=False)
+    elif args.emit == "ir":
+        text = program_text(sh.program, typed=True)
+    elif args.emit == "opt-ir":
+        text = body_text(sh.optimised_body(spec))
+    else:
+        text = sh.kernel(spec, lanes=args.lanes).source
+    if args.output:
+        from .atomic import atomic_write_text
+        atomic_write_text(args.output, text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from .image_io import write_image
+    from .scene import load_scene
+    ov: dict[str, Any] = {"params": _params(args.param), "render": {}}
+    if args.shader:
+        ov["shader"] = args.shader
+    if args.defines:
+        ov["defines"] = _defines(args.defines)
+    if args.size:
+        try:
+            w, h = (int(x) for x in args.size.lower().split("x"))
+            if w < 1 or h < 1:
+                raise ValueError
+        except ValueError:
+            raise BeamslError(f"--size needs WxH with positive integers, got '{args.size}'") \
+                from None
+        ov["size"] = (w, h)
+    for k, v in (("lanes", args.lanes),):
+        if v is not None:
+            ov["render"][k] = v
+    if args.no_binning:
+        ov["render"]["binning"] = False
+    if args.opt0:
+        ov["render"]["specialise"] = False
+    scene = load_scene(args.scene, ov)
+    _print_diags(scene.shader.diagnostics, scene.shader.sources, False)
+    output = args.output or scene.output
+    if not output:
+        raise BeamslError("no output image: give -o OUT.exr or 'output' in the scene",
+                          args.scene)
+    t0 = time.perf_counter()
+    res = scene.render(args.backend, progress=not args.quiet, debug_nan=args.debugnan,
+                       device=args.device)
+    img = res.image
+    if args.debugnan:
+        import numpy as np
+        bad = ~np.isfinite(img)
+        if bad.any():
+            y, x, _ = (int(v) for v in np.argwhere(bad)[0])
+            seg = res.stats.get("nan_segment")
+            where = f" from segment {seg}" if seg is not None else ""
+            px = res.stats.get("nan_pixel", (x, y))
+            print(f"{args.scene}: error: NaN/Inf at pixel {px}{where} "
+                  f"(shader '{scene.shader.name}')", file=sys.stderr)
+            return 1
+    meta = {"shader": scene.shader.name, "shader_file": scene.shader.program.main_file,
+            "params": json.dumps({k: _jsonable(v) for k, v in scene.params.items()}),
+            "beams": len(scene.beams), "segments": res.stats.get("segments", 0),
+            "render_time_s": round(time.perf_counter() - t0, 4), "backend": args.backend}
+    write_image(output, img, meta, dtype=args.dtype)
+    if not args.quiet:
+        print(f"wrote {output} ({img.shape[1]}x{img.shape[0]}, {len(scene.beams)} beams, "
+              f"{time.perf_counter() - t0:.2f}s)", file=sys.stderr)
+    return 0
+
+
+def _jsonable(v: Any) -> Any:
+    import numpy as np
+    a = np.asarray(v)
+    if a.dtype.kind in "US":
+        return str(v)
+    return a.reshape(-1).tolist() if a.size > 1 else a.reshape(-1)[0].item()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``beamslc``; returns the exit status."""
+    ap = _parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = ap.parse_args(argv)
+    if args.command is None:
+        ap.print_help(sys.stderr)
+        return 2
+    handler = {"check": cmd_check, "info": cmd_info, "compile": cmd_compile,
+               "render": cmd_render}[args.command]
+    try:
+        return handler(args)
+    except CompileError as exc:
+        _print_diags(exc.diagnostics, exc.sources, getattr(args, "json", False))
+        return 1
+    except BeamslError as exc:
+        where = f"{exc.where}: " if exc.where else "beamslc: "
+        print(f"{where}error: {exc.message}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("beamslc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,533 @@
+"""OpenCL C code generation from the optimised shader body.
+
+The kernel shades ``BSL_LANES`` pixels of one tile row per work-item.  Every value
+is either *uniform* (per scene or per beam: a scalar) or *varying* (per pixel: a
+``vfloat``/``vint`` of lanes).  Colours and vectors are split into three components.
+An ``if`` on a varying condition runs both branches under lane masks, like the
+interpreter, and is skipped when no lane takes it.
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import ast as A
+from .diagnostics import CompileError, Diagnostic
+from .optimise import value_rates
+from .paths import RUNTIME_DIR
+from .shader_kinds import ShaderKind
+from .types import Rate, Type
+
+SUFFIXED = {"bsl_noise1", "bsl_noise3", "bsl_snoise1", "bsl_snoise3", "bsl_cellnoise1",
+            "bsl_cellnoise3", "bsl_hash1", "bsl_hash2"}
+
+
+@dataclass
+class V:
+    """A generated value: one C expression per component, and whether it has lanes."""
+
+    comps: list[str]
+    vec: bool
+    type: Type
+
+
+@dataclass
+class KernelInterface:
+    """What the host must pass: names of scalar arguments in order, with their source."""
+
+    scalar_args: list[tuple[str, str, str]] = field(default_factory=list)  # (c type, c name, key)
+    attributes: list[str] = field(default_factory=list)
+    textures: list[str] = field(default_factory=list)
+    runtime_files: list[str] = field(default_factory=list)
+    globals_read: list[str] = field(default_factory=list)
+
+
+def flit(x: float) -> str:
+    """A float32 literal that round-trips."""
+    f = struct.unpack("f", struct.pack("f", float(x)))[0] if abs(float(x)) < 3.4e38 else x
+    if f != f:
+        return "NAN"
+    if f in (float("inf"), float("-inf")):
+        return "INFINITY" if f > 0 else "(-INFINITY)"
+    s = str(np.float32(f))
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return f"{s}f" if not s.startswith("-") else f"({s}f)"
+
+
+class CodeGen:
+    SAMPLE_GLOBALS = {"u": "s_u", "v": "g_v", "z": "s.z", "theta": "s.theta",
+                      "cos_theta": "s.cos_theta", "sin_theta": "s.sin_theta",
+                      "inv_sin_theta": "s.inv_sin_theta"}
+
+    def __init__(self, body: A.Block, shader: A.ShaderDecl, kind: ShaderKind,
+                 texture_index: dict[str, tuple[int, int, int]] | None = None) -> None:
+        self.body = body
+        self.shader = shader
+        self.kind = kind
+        self.rates = value_rates(body)
+        self.lines: list[str] = []
+        self.indent = 2
+        self.tmp = 0
+        self.names: dict[int, list[str]] = {}
+        self.used_names: set[str] = set()
+        self.iface = KernelInterface()
+        self.texture_index = texture_index or {}
+        self.mask: str | None = None  # current varying lane mask
+        self.errors: list[Diagnostic] = []
+        self.runtime: set[str] = set()
+
+    # ------------------------------------------------------------ naming
+    def fresh(self, base: str) -> str:
+        base = "".join(c if c.isalnum() or c == "_" else "_" for c in base) or "t"
+        name = f"{base}"
+        i = 1
+        while name in self.used_names or name in ("s", "b", "k", "acc"):
+            i += 1
+            name = f"{base}_{i}"
+        self.used_names.add(name)
+        return name
+
+    def temp(self) -> str:
+        self.tmp += 1
+        return f"t{self.tmp}"
+
+    def emit(self, line: str) -> None:
+        self.lines.append("    " * self.indent + line)
+
+    def ctype(self, t: Type, vec: bool) -> str:
+        if t in (Type.INT, Type.BOOL):
+            return "vint" if vec else "int"
+        return "vfloat" if vec else "float"
+
+    # ------------------------------------------------------------ values
+    def bcast(self, v: V) -> V:
+        if v.vec:
+            return v
+        if v.type in (Type.INT, Type.BOOL):
+            if v.type == Type.BOOL:
+                return V([f"BSL_MASK({c})" for c in v.comps], True, v.type)
+            return V([f"VI({c})" for c in v.comps], True, v.type)
+        return V([f"VF({c})" for c in v.comps], True, v.type)
+
+    def bind(self, v: V, hint: str = "") -> V:
+        """Store non-trivial component expressions in temporaries."""
+        out = []
+        for c in v.comps:
+            if _trivial(c):
+                out.append(c)
+            else:
+                t = self.temp()
+                self.emit(f"const {self.ctype(v.type, v.vec)} {t} = {c};")
+                out.append(t)
+        return V(out, v.vec, v.type)
+
+    # ------------------------------------------------------------ expressions
+    def expr(self, e: A.Expr) -> V:
+        return getattr(self, "x_" + type(e).__name__)(e)
+
+    def x_Literal(self, e: A.Literal) -> V:
+        t = e.type
+        if isinstance(e.value, tuple):
+            return V([flit(x) for x in e.value], False, t)
+        if t == Type.FLOAT:
+            return V([flit(e.value)], False, t)
+        if t == Type.INT:
+            return V([str(int(e.value)) if int(e.value) >= 0 else f"({int(e.value)})"], False, t)
+        if t == Type.BOOL:
+            return V(["1" if e.value else "0"], False, t)
+        return V([repr(e.value)], False, t)
+
+    def x_Name(self, e: A.Name) -> V:
+        sym = e.ref
+        n = 3 if sym.type.is_triple else 1
+        if sym.kind == "const":
+            from .fold import fold
+            from .optimise import _literal_of
+            lit = _literal_of(fold(e), e)
+            return self.x_Literal(lit)
+        if sym.kind == "global":
+            return self.global_value(sym.name, sym.type)
+        if sym.kind == "output":
+            return V([f"o_{sym.name}_{c}" for c in "rgb"], True, sym.type)
+        if sym.kind == "param":
+            key = f"param:{sym.name}"
+            base = f"p_{sym.name}"
+            return self.scalar_arg(key, base, sym.type)
+        if sym.kind == "attribute":
+            if sym.name not in self.iface.attributes:
+                self.iface.attributes.append(sym.name)
+            comps = [f"a_{sym.name}"] if n == 1 else [f"a_{sym.name}_{c}" for c in "xyz"]
+            if sym.type == Type.INT:
+                comps = [f"((int)a_{sym.name})"]
+            return V(comps, False, sym.type)
+        names = self.local_names(sym)
+        return V(names, self.is_vec(sym), sym.type)
+
+    def scalar_arg(self, key: str, base: str, t: Type) -> V:
+        n = 3 if t.is_triple else 1
+        names = [base] if n == 1 else [f"{base}_{c}" for c in "xyz"]
+        ct = "int" if t in (Type.INT, Type.BOOL) else "float"
+        for i, nm in enumerate(names):
+            k = key if n == 1 else f"{key}[{i}]"
+            if all(a[1] != nm for a in self.iface.scalar_args):
+                self.iface.scalar_args.append((ct, nm, k))
+        return V(names, False, t)
+
+    def global_value(self, name: str, t: Type) -> V:
+        if name not in self.iface.globals_read:
+            self.iface.globals_read.append(name)
+        if name in self.SAMPLE_GLOBALS:
+            return V([self.SAMPLE_GLOBALS[name]], True, t)
+        if name == "P":
+            return V(["(s.px + cam_x)", "(s.py + cam_y)", "(s.pz + cam_z)"], True, t)
+        if name == "I":
+            return V(["ax", "ay", "az"], True, t)
+        beam = {"beamID": ["b_id"], "power": ["b_pr", "b_pg", "b_pb"], "radius": ["b_r"],
+                "length": ["b_total"], "beam_dir": ["b_dx", "b_dy", "b_dz"],
+                "beam_start": ["(b_sx + cam_x)", "(b_sy + cam_y)", "(b_sz + cam_z)"]}
+        if name in beam:
+            return V(beam[name], False, t)
+        return self.scalar_arg(f"scene:{name}", f"g_{name}", t)
+
+    def local_names(self, sym: A.Symbol) -> list[str]:
+        if id(sym) not in self.names:
+            base = self.fresh(sym.name)
+            self.names[id(sym)] = ([base] if not sym.type.is_triple else
+                                   [f"{base}_{c}" for c in ("rgb" if sym.type == Type.COLOR
+                                                            else "xyz")])
+        return self.names[id(sym)]
+
+    def is_vec(self, sym: A.Symbol) -> bool:
+        return self.rates.get(id(sym), Rate.SAMPLE) >= Rate.SAMPLE
+
+    def x_Unary(self, e: A.Unary) -> V:
+        a = self.expr(e.operand)
+        if e.op == "+":
+            return a
+        if e.op == "-":
+            return V([f"(-{c})" for c in a.comps], a.vec, a.type)
+        m = self.to_mask(a)
+        return V([f"BSL_NOT({m.comps[0]})" if m.vec else f"(!{m.comps[0]})"], m.vec, Type.BOOL)
+
+    def to_mask(self, a: V) -> V:
+        """A bool-valued V: 0/1 for scalars, 0/-1 for lanes."""
+        if a.type == Type.BOOL:
+            return a
+        zero = "0" if a.type == Type.INT else "0.0f"
+        return V([f"({a.comps[0]} != {zero})"], a.vec, Type.BOOL)
+
+    def x_Binary(self, e: A.Binary) -> V:
+        a, b = self.expr(e.left), self.expr(e.right)
+        vec = a.vec or b.vec
+        op = e.op
+        if op in ("&&", "||"):
+            ma, mb = self.to_mask(a), self.to_mask(b)
+            if vec:
+                ma, mb = self.bcast(ma), self.bcast(mb)
+            sym = "&" if op == "&&" else "|"
+            return V([f"({ma.comps[0]} {sym} {mb.comps[0]})"], vec, Type.BOOL)
+        t = e.left.type
+        if op in ("==", "!=", "<", "<=", ">", ">="):
+            if a.type == Type.BOOL and vec:
+                a, b = self.bcast(a), self.bcast(b)
+            parts = [f"({x} {op} {y})" for x, y in zip(a.comps, _spread(b.comps, len(a.comps)))]
+            if len(parts) == 3:
+                joiner = " & " if op == "==" else " | "
+                return V(["(" + joiner.join(parts) + ")"], vec, Type.BOOL)
+            return V(parts, vec, Type.BOOL)
+        n = max(len(a.comps), len(b.comps))
+        ac, bc = _spread(a.comps, n), _spread(b.comps, n)
+        out: list[str] = []
+        for x, y in zip(ac, bc):
+            if op in ("+", "-", "*"):
+                out.append(f"({x} {op} {y})")
+            else:
+                fn = {("/", False): "bsl_div", ("%", False): "bsl_fmod", ("^", False): "bsl_pow",
+                      ("/", True): "bsl_idiv", ("%", True): "bsl_imod"}[(op, t == Type.INT)]
+                out.append(self.call_rt(fn, [V([x], a.vec, a.type), V([y], b.vec, b.type)], vec))
+        return V(out, vec, e.type)
+
+    def call_rt(self, fn: str, args: list[V], vec: bool) -> str:
+        if vec:
+            args = [self.bcast(x) for x in args]
+        return f"{fn}{'_v' if vec else '_s'}({', '.join(x.comps[0] for x in args)})"
+
+    def x_Ternary(self, e: A.Ternary) -> V:
+        c = self.to_mask(self.expr(e.cond))
+        a, b = self.expr(e.then), self.expr(e.other)
+        vec = c.vec or a.vec or b.vec
+        if not vec:
+            return V([f"({c.comps[0]} ? {x} : {y})" for x, y in zip(a.comps, b.comps)],
+                     False, e.type)
+        c, a, b = self.bind(self.bcast(c)), self.bcast(a), self.bcast(b)
+        return V([f"select({y}, {x}, {c.comps[0]})" for x, y in zip(a.comps, b.comps)],
+                 True, e.type)
+
+    def x_Construct(self, e: A.Construct) -> V:
+        args = [self.expr(a) for a in e.args]
+        t = e.target
+        if t.is_triple:
+            if len(args) == 3:
+                vec = any(a.vec for a in args)
+                if vec:
+                    args = [self.bcast(a) for a in args]
+                return V([a.comps[0] for a in args], vec, t)
+            a = args[0]
+            if a.type.is_triple:
+                return V(a.comps, a.vec, t)
+            a = self.convert(a, Type.FLOAT)
+            a = self.bind(a)
+            return V(a.comps * 3, a.vec, t)
+        a = args[0]
+        if a.type.is_triple:
+            a = V(a.comps[:1], a.vec, Type.FLOAT)
+        return self.convert(a, t)
+
+    def convert(self, a: V, t: Type) -> V:
+        src = a.type
+        c = a.comps[0]
+        if src == t:
+            return a
+        if t == Type.BOOL:
+            return self.to_mask(a)
+        if t == Type.INT:
+            if src == Type.BOOL:
+                return V([f"BSL_MASK_TO_INT({c})" if a.vec else c], a.vec, t)
+            return V([f"BSL_CONVERT_VINT_SAT({c})" if a.vec else f"convert_int_sat({c})"],
+                     a.vec, t)
+        if t == Type.FLOAT:
+            if src == Type.BOOL:
+                c = f"BSL_MASK_TO_INT({c})" if a.vec else c
+            return V([f"BSL_CONVERT_VFLOAT({c})" if a.vec else f"((float)({c}))"], a.vec, t)
+        raise TypeError(f"{src} -> {t}")
+
+    def x_Member(self, e: A.Member) -> V:
+        a = self.expr(e.obj)
+        return V([a.comps[e.index]], a.vec, Type.FLOAT)
+
+    def x_Call(self, e: A.Call) -> V:
+        ov = e.ref
+        args = [self.expr(a) for a in e.args]
+        if ov.runtime:
+            self.runtime.add(ov.runtime)
+        if e.name == "tex":
+            return self.tex(e, args)
+        if e.name == "spline":
+            return self.spline(e, args)
+        vec = any(a.vec for a in args)
+        name = ov.cl
+        sfx = ("_v" if vec else "_s") if name.startswith("bsl_") else ""
+        if vec:
+            args = [self.bcast(a) for a in args]
+        if ov.componentwise:
+            n = 3 if ov.ret.is_triple else 1
+            return V([f"{name}{sfx}({', '.join(_spread(a.comps, n)[i] for a in args)})"
+                      for i in range(n)], vec, ov.ret)
+        if e.name in ("noise", "snoise", "cellnoise", "hash"):
+            flat = [c for a in args for c in a.comps]
+            return V([f"{name}{sfx}({', '.join(flat)})"], vec, ov.ret)
+        args = [self.bind(a) for a in args]
+        a = args[0]
+        if e.name == "dot":
+            b = args[1]
+            return V([_dot(a.comps, b.comps)], vec, Type.FLOAT)
+        if e.name == "length":
+            return V([f"sqrt({_dot(a.comps, a.comps)})"], vec, Type.FLOAT)
+        if e.name == "distance":
+            d = self.bind(V([f"({x} - {y})" for x, y in zip(a.comps, args[1].comps)], vec, Type.VECTOR))
+            return V([f"sqrt({_dot(d.comps, d.comps)})"], vec, Type.FLOAT)
+        if e.name == "normalize":
+            n = self.bind(V([f"sqrt({_dot(a.comps, a.comps)})"], vec, Type.FLOAT))
+            return V([self.call_rt("bsl_div", [V([x], vec, Type.FLOAT), n], vec) for x in a.comps],
+                     vec, Type.VECTOR)
+        if e.name == "cross":
+            x, y = a.comps, args[1].comps
+            return V([f"({x[1]} * {y[2]} - {x[2]} * {y[1]})", f"({x[2]} * {y[0]} - {x[0]} * {y[2]})",
+                      f"({x[0]} * {y[1]} - {x[1]} * {y[0]})"], vec, Type.VECTOR)
+        if e.name == "luminance":
+            c = a.comps
+            return V([f"(0.2126f * {c[0]} + 0.7152f * {c[1]} + 0.0722f * {c[2]})"], vec, Type.FLOAT)
+        if e.name in ("isnan", "isinf", "isfinite"):
+            return V([f"{name}({a.comps[0]})"], vec, Type.BOOL)
+        raise CompileError([Diagnostic("error", "E200", f"no OpenCL lowering for '{e.name}'",
+                                       e.span)])
+
+    def tex(self, e: A.Call, args: list[V]) -> V:
+        name_expr = e.args[0]
+        name = name_expr.value if isinstance(name_expr, A.Literal) else None
+        if name is None:
+            raise CompileError([Diagnostic("error", "E201", "texture name must be known when "
+                                           "compiling (bind the string parameter)", e.span)])
+        if name not in self.iface.textures:
+            self.iface.textures.append(name)
+        idx = self.iface.textures.index(name)
+        s = args[1]
+        vec = s.vec
+        out = [self.fresh(f"tex{idx}_{c}") for c in "rgb"]
+        ct = "vfloat" if vec else "float"
+        self.emit(f"{ct} {out[0]}, {out[1]}, {out[2]};")
+        off, width, wrap = (f"tex_off[{idx}]", f"tex_width[{idx}]", f"tex_wrap[{idx}]")
+        self.emit(f"bsl_tex{'_v' if vec else '_s'}(texels, {off}, {width}, {wrap}, {s.comps[0]}, "
+                  f"&{out[0]}, &{out[1]}, &{out[2]});")
+        return V(out, vec, Type.COLOR)
+
+    def spline(self, e: A.Call, args: list[V]) -> V:
+        from .spline import BASES
+        basis = e.args[0].value if isinstance(e.args[0], A.Literal) else None
+        if basis is None:
+            raise CompileError([Diagnostic("error", "E201", "spline basis must be known when "
+                                           "compiling", e.span)])
+        t = args[1]
+        knots = args[2:]
+        if any(k.vec for k in knots):
+            raise CompileError([Diagnostic("error", "E202", "the OpenCL backend needs spline "
+                                           "knots that do not vary per pixel", e.span)])
+        ncomp = 3 if e.type.is_triple else 1
+        out = []
+        for c in range(ncomp):
+            arr = self.fresh("knots")
+            vals = ", ".join(k.comps[c] for k in knots)
+            self.emit(f"const float {arr}[{len(knots)}] = {{{vals}}};")
+            out.append(f"bsl_spline{'_v' if t.vec else '_s'}({BASES[basis]}, {t.comps[0]}, "
+                       f"{arr}, {len(knots)})")
+        return V(out, t.vec, e.type)
+
+    # ------------------------------------------------------------ statements
+    def block(self, blk: A.Block) -> None:
+        for st in blk.body:
+            self.stmt(st)
+
+    def comment(self, st: A.Stmt) -> None:
+        sp = st.span
+        if sp.line > 0:
+            self.emit(f"// {sp.file.rsplit('/', 1)[-1]}:{sp.line}")
+
+    def stmt(self, st: A.Stmt) -> None:
+        if isinstance(st, A.VarDecl):
+            self.comment(st)
+            sym = st.symbol
+            vec = self.is_vec(sym)
+            names = self.local_names(sym)
+            ct = self.ctype(sym.type, vec)
+            if st.init is not None:
+                v = self.expr(st.init)
+                v = self.bcast(v) if vec else v
+                if self.mask is None or not vec:
+                    for nm, c in zip(names, _spread(v.comps, len(names))):
+                        self.emit(f"{ct} {nm} = {c};")
+                    return
+                for nm, c in zip(names, _spread(v.comps, len(names))):
+                    self.emit(f"{ct} {nm} = {c};")
+            else:
+                zero = "0" if sym.type in (Type.INT, Type.BOOL) else "0.0f"
+                zero = f"(({ct})({zero}))"
+                for nm in names:
+                    self.emit(f"{ct} {nm} = {zero};")
+        elif isinstance(st, A.Assign):
+            self.comment(st)
+            self.assign(st)
+        elif isinstance(st, A.ExprStmt):
+            self.expr(st.expr)
+        elif isinstance(st, A.Block):
+            self.block(st)
+        elif isinstance(st, A.If):
+            self.comment(st)
+            c = self.to_mask(self.expr(st.cond))
+            if not c.vec:
+                self.emit(f"if ({c.comps[0]}) {{")
+                self.nested(st.then)
+                if st.other is not None:
+                    self.emit("} else {")
+                    self.nested(st.other)
+                self.emit("}")
+                return
+            cm = self.bind(c).comps[0]
+            outer = self.mask
+            for branch, m in ((st.then, cm), (st.other, f"BSL_NOT({cm})")):
+                if branch is None:
+                    continue
+                mname = self.fresh("mask")
+                full = m if outer is None else f"({outer} & {m})"
+                self.emit(f"const vint {mname} = {full};")
+                self.emit(f"if (BSL_ANY({mname})) {{")
+                self.mask = mname
+                self.nested(branch)
+                self.mask = outer
+                self.emit("}")
+        elif isinstance(st, A.For):
+            self.comment(st)
+            var = self.local_names(st.init.symbol)[0]
+            start = self.expr(st.init.init).comps[0]
+            cond = self.expr(st.cond).comps[0]
+            stepv = self.expr(st.step.value).comps[0]
+            self.emit(f"for (int {var} = {start}; {cond}; {var} {st.step.op} {stepv}) {{")
+            self.nested(st.body)
+            self.emit("}")
+        elif isinstance(st, A.Return):
+            raise CompileError([Diagnostic("error", "E203", "return left after inlining",
+                                           st.span)])
+
+    def nested(self, st: A.Stmt) -> None:
+        self.indent += 1
+        self.stmt(st) if not isinstance(st, A.Block) else self.block(st)
+        self.indent -= 1
+
+    def assign(self, st: A.Assign) -> None:
+        target = st.target
+        value = self.expr(st.value)
+        if st.op != "=":
+            cur = self.expr(target)
+            fake = A.Binary(st.op[0], A.Literal(0), A.Literal(0), type=target.type)
+            fake.left.type = target.type
+            value = self._binary_values(fake, cur, value)
+        if isinstance(target, A.Member):
+            base = self.expr(target.obj)
+            names = [base.comps[target.index]]
+            vec = base.vec
+        else:
+            base = self.expr(target)
+            names = base.comps
+            vec = base.vec
+        if vec:
+            value = self.bcast(value)
+        comps = _spread(value.comps, len(names))
+        if self.mask is not None and vec:
+            value = self.bind(V(comps, value.vec, value.type))
+            for nm, c in zip(names, value.comps):
+                self.emit(f"{nm} = select({nm}, {c}, {self.mask});")
+        else:
+            for nm, c in zip(names, comps):
+                self.emit(f"{nm} = {c};")
+
+    def _binary_values(self, e: A.Binary, a: V, b: V) -> V:
+        saved = self.expr
+
+        def fake_expr(x: A.Expr) -> V:
+            return a if x is e.left else b
+        self.expr = fake_expr  # type: ignore[method-assign]
+        try:
+            return self.x_Binary(e)
+        finally:
+            self.expr = saved  # type: ignore[method-assign]
+
+
+def _trivial(c: str) -> bool:
+    return c.replace("_", "").replace(".", "").isalnum() or c.endswith("f") and \
+        c.lstrip("(-").rstrip(")").replace(".", "").replace("e", "").replace("-", "").replace(
+            "+", "").rstrip("f").isdigit()
+
+
+def _spread(comps: list[str], n: int) -> list[str]:
+    return comps * n if len(comps) == 1 and n == 3 else comps
+
+
+def _dot(a: list[str], b: list[str]) -> str:
+    return "(" + " + ".join(f"{x} * {y}" for x, y in zip(a, b)) + ")"
+
+
+def read_runtime(name: str) -> str:
+    return (RUNTIME_DIR / name).read_text()

@@ -1,0 +1,198 @@
+"""The compile pipeline as one object: source -> checked program -> (per scene)
+optimised body -> OpenCL C.  ``beamsl.compile`` returns a ``Shader``."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from . import ast as A
+from .check import CheckResult, check
+from .diagnostics import CompileError, Diagnostic, DiagnosticSink, SourceCache
+from .fold import FoldError, fold
+from .kernel import KernelSource, generate
+from .optimise import PASSES, Specialisation, optimise
+from .paths import STDLIB_DIR
+from .shader_kinds import SHADER_KINDS
+from .types import Type
+
+
+@dataclass
+class ParamInfo:
+    """A shader parameter as a host application sees it."""
+
+    name: str
+    type: str
+    default: Any
+    metadata: dict[str, Any]
+    attribute: bool
+    interactive: bool
+    line: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(vars(self))
+
+
+@dataclass
+class Shader:
+    """A checked shader, ready to be specialised and compiled for a scene."""
+
+    program: A.Program
+    result: CheckResult
+    sources: SourceCache
+    diagnostics: list[Diagnostic]
+    source_hash: str
+    _kernels: dict[str, KernelSource] = field(default_factory=dict, repr=False)
+
+    @property
+    def name(self) -> str:
+        return self.program.shader.name  # type: ignore[union-attr]
+
+    @property
+    def decl(self) -> A.ShaderDecl:
+        sh = self.program.shader
+        assert sh is not None
+        return sh
+
+    @property
+    def params(self) -> list[ParamInfo]:
+        out = []
+        for p in self.decl.params:
+            try:
+                default = _plain(fold(p.default))
+            except FoldError:
+                default = None
+            meta = {m.name: m.value for m in p.metadata}
+            out.append(ParamInfo(p.name, p.type_name, default, meta, p.is_attribute,
+                                 p.interactive, p.span.line))
+        return out
+
+    def param(self, name: str) -> A.ShaderParam | None:
+        for p in self.decl.params:
+            if p.name == name:
+                return p
+        return None
+
+    @property
+    def warnings(self) -> list[Diagnostic]:
+        return [d for d in self.diagnostics if d.severity == "warning"]
+
+    def info(self) -> dict[str, Any]:
+        """What ``beamslc info`` prints: parameters, attributes, textures, builtins."""
+        r = self.result
+        return {
+            "name": self.name,
+            "kind": self.decl.kind,
+            "file": self.program.main_file,
+            "parameters": [p.to_dict() for p in self.params if not p.attribute],
+            "attributes": [p.to_dict() for p in self.params if p.attribute],
+            "outputs_defined": sorted(self.decl.outputs_written),
+            "outputs_physical": sorted({"ft", "fb", "fe", "ff"} - self.decl.outputs_written)
+            if not r.writes_radiance else [],
+            "writes_radiance": r.writes_radiance,
+            "textures": list(r.textures),
+            "builtins": list(r.builtins_used),
+            "functions": list(r.functions_used),
+            "globals": list(r.globals_used),
+            "files": list(self.program.files),
+        }
+
+    def optimised_body(self, spec: Specialisation | None,
+                       passes: tuple[str, ...] = PASSES) -> A.Block:
+        return optimise(self.program, spec, passes)
+
+    def kernel(self, spec: Specialisation | None, *, lanes: int = 16, tile: int = 16,
+               passes: tuple[str, ...] = PASSES, all_pairs: bool = False,
+               debug_nan: bool = False) -> KernelSource:
+        """Generated OpenCL for this shader under ``spec``; cached by content."""
+        key = hashlib.sha256(repr((self.source_hash, _spec_key(spec), lanes, tile, passes,
+                                   all_pairs, debug_nan)).encode()).hexdigest()
+        ks = self._kernels.get(key)
+        if ks is None:
+            body = self.optimised_body(spec, tuple(p for p in passes if p != "noop") +
+                                       (() if "inline" in passes else ("inline",)))
+            ks = generate(body, self.decl, self.result.kind, lanes=lanes, tile=tile,
+                          writes_radiance=self.result.writes_radiance, all_pairs=all_pairs,
+                          debug_nan=debug_nan)
+            self._kernels[key] = ks
+        return ks
+
+
+def _spec_key(spec: Specialisation | None) -> Any:
+    if spec is None:
+        return None
+    def norm(d: Mapping[str, Any]) -> tuple:
+        return tuple(sorted((k, repr(np.asarray(v).tolist() if not isinstance(v, str) else v))
+                            for k, v in d.items()))
+    return (norm(spec.params), norm(spec.scene), tuple(sorted(spec.interactive)))
+
+
+def _plain(v: Any) -> Any:
+    a = np.asarray(v)
+    if a.dtype.kind in "US":
+        return str(v)
+    if a.size == 3:
+        return [float(x) for x in a.reshape(-1)]
+    x = a.reshape(-1)[0]
+    return bool(x) if a.dtype == bool else int(x) if a.dtype.kind == "i" else float(x)
+
+
+def compile(source: str | Path, *, filename: str | None = None,
+            defines: Mapping[str, str] | None = None,
+            include: Sequence[str | Path] = (), disabled_warnings: Sequence[str] = (),
+            werror: bool = False) -> Shader:
+    """Parse and check a shader given as source text or as a path to a ``.bsl`` file.
+
+    Raises ``CompileError`` (with structured ``.diagnostics``) when it has errors.
+    """
+    from .parse import parse_source
+
+    sink = DiagnosticSink(disabled_warnings, werror)
+    sources = SourceCache()
+    if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
+                                    and source.endswith(".bsl")):
+        path = Path(source)
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise CompileError([Diagnostic("error", "E001", f"cannot read shader: "
+                                           f"{exc.strerror or exc}", _file_span(str(path)))])
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise CompileError([Diagnostic("error", "E001", f"not UTF-8 text (byte "
+                                           f"{exc.start})", _file_span(str(path)))])
+        name = filename or str(path)
+        include = [path.parent, *include]
+    else:
+        text = str(source)
+        name = filename or "<string>"
+    kind = SHADER_KINDS["shader"]
+    program = parse_source(text, name, sink, include_dirs=[Path(p) for p in include],
+                           defines=defines, stdlib_dir=STDLIB_DIR, sources=sources,
+                           prelude=kind.prelude)
+    result = None
+    if program is not None and not sink.has_errors:
+        result = check(program, sink)
+    if sink.has_errors or result is None or program is None:
+        if not sink.has_errors:
+            sink.error("E118", "no shader found", _file_span(name))
+        raise CompileError(sink.sorted(), sources)
+    digest = hashlib.sha256(text.encode() + repr(sorted((defines or {}).items())).encode())
+    for f in program.files:
+        try:
+            digest.update(Path(f).read_bytes())
+        except OSError:
+            pass
+    return Shader(program, result, sources, sink.sorted(), digest.hexdigest())
+
+
+def _file_span(name: str):
+    from .diagnostics import Span
+    return Span(name, 0, 0, 0, 0)
+
+
+__all__ = ["compile", "Shader", "ParamInfo", "CompileError", "Type"]

@@ -1,0 +1,283 @@
+"""The reference interpreter: evaluates a checked shader in float64 NumPy, vectorised
+over N samples (pixel x beam pairs).  It is the executable definition of the
+language; the OpenCL kernels are tested against it.
+
+Values are NumPy arrays: scalars broadcast to (N,), triples have a leading axis of 3.
+Control flow is predicated: both sides of an ``if`` run, each under its lane mask, the
+way the lane-vectorised kernels run it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import ast as A
+from . import semantics as sem
+from .fold import construct
+from .types import Type
+
+
+class InterpError(Exception):
+    """A resource the shader needs (a texture) was not supplied."""
+
+
+@dataclass
+class Frame:
+    values: dict[int, Any] = field(default_factory=dict)
+    returned: Any = False  # lanes that have executed a return
+    result: Any = None
+    ret_type: Type | None = None
+
+
+def _zero(t: Type) -> Any:
+    if t.is_triple:
+        return np.zeros((3, 1))
+    if t == Type.INT:
+        return np.int64(0)
+    if t == Type.BOOL:
+        return np.bool_(False)
+    return np.float64(0.0)
+
+
+def _select(mask: Any, new: Any, old: Any) -> Any:
+    if mask is True:
+        return new
+    return np.where(mask, new, old)
+
+
+class Interpreter:
+    """Evaluate one checked program's shader on batches of samples."""
+
+    def __init__(self, program: A.Program, params: Mapping[str, Any] | None = None,
+                 textures: Mapping[str, Any] | None = None) -> None:
+        self.program = program
+        self.shader = program.shader
+        assert self.shader is not None
+        self.textures = dict(textures or {})
+        self.param_values: dict[int, Any] = {}
+        given = dict(params or {})
+        for p in self.shader.params:
+            if p.symbol is None or p.is_attribute:
+                continue
+            if p.name in given:
+                v = given[p.name]
+                self.param_values[id(p.symbol)] = _coerce_value(v, p.symbol.type)
+            else:
+                self.param_values[id(p.symbol)] = self._eval(p.default, Frame(), True)
+
+    def run(self, env: Mapping[str, Any], n: int) -> dict[str, np.ndarray]:
+        """Run the shader body for ``n`` samples.
+
+        ``env`` maps global names and attribute names to values (arrays of length n or
+        broadcastable; triples as (3, n) or (3, 1)).  Returns every output as a (3, n)
+        array plus ``"contribution"``: radiance if written, else ft*fb*fe*ff.
+        """
+        self.env = env
+        self.n = n
+        frame = Frame()
+        sh = self.shader
+        for o in ("ft", "fb", "fe", "ff", "radiance"):
+            frame.values[("out", o)] = np.zeros((3, 1))  # type: ignore[index]
+        self._exec_block(sh.body, frame, True)
+        out = {o: np.broadcast_to(frame.values[("out", o)], (3, n)).astype(np.float64)  # type: ignore[index]
+               for o in ("ft", "fb", "fe", "ff", "radiance")}
+        if "radiance" in sh.outputs_written:
+            out["contribution"] = out["radiance"]
+        else:
+            out["contribution"] = out["ft"] * out["fb"] * out["fe"] * out["ff"]
+        return out
+
+    # ------------------------------------------------------------ statements
+    def _exec_block(self, blk: A.Block, f: Frame, mask: Any) -> None:
+        for st in blk.body:
+            self._exec(st, f, mask)
+
+    def _active(self, f: Frame, mask: Any) -> Any:
+        if f.returned is False:
+            return mask
+        live = ~np.asarray(f.returned)
+        return live if mask is True else (mask & live)
+
+    def _exec(self, st: A.Stmt, f: Frame, mask: Any) -> None:
+        m = self._active(f, mask)
+        if m is not True and not np.any(m):
+            return
+        if isinstance(st, A.VarDecl):
+            sym = st.symbol
+            val = self._eval(st.init, f, m) if st.init is not None else _zero(sym.type)
+            f.values[id(sym)] = val
+        elif isinstance(st, A.Assign):
+            val = self._eval(st.value, f, m)
+            if st.op != "=":
+                cur = self._eval(st.target, f, m)
+                val = sem.binary_op(st.op[0], st.target.type, cur, val)
+            self._store(st.target, val, f, m)
+        elif isinstance(st, A.ExprStmt):
+            self._eval(st.expr, f, m)
+        elif isinstance(st, A.Block):
+            self._exec_block(st, f, m)
+        elif isinstance(st, A.If):
+            c = np.asarray(self._eval(st.cond, f, m)) != 0
+            if c.ndim == 0:
+                if bool(c):
+                    self._exec(st.then, f, m)
+                elif st.other is not None:
+                    self._exec(st.other, f, m)
+                return
+            self._exec(st.then, f, c if m is True else (m & c))
+            if st.other is not None:
+                self._exec(st.other, f, ~c if m is True else (m & ~c))
+        elif isinstance(st, A.For):
+            sym = st.init.symbol
+            i = int(np.asarray(self._eval(st.init.init, f, m)))
+            step = int(np.asarray(self._eval(st.step.value, f, m)))
+            if st.step.op == "-=":
+                step = -step
+            for _ in range(st.trip_count):
+                f.values[id(sym)] = np.int64(i)
+                self._exec(st.body, f, m)
+                i += step
+        elif isinstance(st, A.Return):
+            if st.value is not None:
+                val = self._eval(st.value, f, m)
+                f.result = val if f.result is None else _select(m, val, f.result)
+            f.returned = True if m is True else (np.asarray(f.returned) | m)
+        else:  # pragma: no cover
+            raise TypeError(type(st).__name__)
+
+    def _store(self, target: A.Expr, val: Any, f: Frame, mask: Any) -> None:
+        if isinstance(target, A.Name):
+            key = self._key(target.ref)
+            old = f.values.get(key, _zero(target.type))
+            f.values[key] = _select(mask, val, old)
+            return
+        if isinstance(target, A.Member):
+            obj = np.asarray(self._eval(target.obj, f, True), dtype=np.float64)
+            rest = np.broadcast_shapes(obj.shape[1:], np.shape(val),
+                                       () if mask is True else np.shape(mask))
+            whole = np.array(np.broadcast_to(obj, (3,) + rest))
+            whole[target.index] = _select(mask, val, whole[target.index])
+            self._store(target.obj, whole, f, True)
+            return
+        raise TypeError(type(target).__name__)
+
+    def _key(self, sym: A.Symbol) -> Any:
+        return ("out", sym.name) if sym.kind == "output" else id(sym)
+
+    # ------------------------------------------------------------ expressions
+    def _eval(self, e: A.Expr, f: Frame, mask: Any) -> Any:
+        if isinstance(e, A.Literal):
+            v = e.value
+            if isinstance(v, tuple):
+                return np.asarray(v, dtype=np.float64).reshape(3, 1)
+            return v if isinstance(v, str) else (
+                np.float64(v) if e.type == Type.FLOAT else
+                np.int64(v) if e.type == Type.INT else np.bool_(v))
+        if isinstance(e, A.Name):
+            return self._name(e, f)
+        if isinstance(e, A.Unary):
+            return sem.unary_op(e.op, e.operand.type, self._eval(e.operand, f, mask))
+        if isinstance(e, A.Binary):
+            return sem.binary_op(e.op, e.left.type, self._eval(e.left, f, mask),
+                                 self._eval(e.right, f, mask))
+        if isinstance(e, A.Ternary):
+            c = np.asarray(self._eval(e.cond, f, mask)) != 0
+            a = self._eval(e.then, f, mask)
+            b = self._eval(e.other, f, mask)
+            return np.where(c, a, b)
+        if isinstance(e, A.Construct):
+            return construct(e.target, [a.type for a in e.args],
+                             [self._eval(a, f, mask) for a in e.args])
+        if isinstance(e, A.Member):
+            return np.asarray(self._eval(e.obj, f, mask))[e.index]
+        if isinstance(e, A.Call):
+            return self._call(e, f, mask)
+        raise TypeError(type(e).__name__)
+
+    def _name(self, e: A.Name, f: Frame) -> Any:
+        sym = e.ref
+        if sym.kind == "const":
+            from .fold import fold
+            return fold(e)
+        if sym.kind == "param":
+            return self.param_values[id(sym)]
+        if sym.kind in ("global", "attribute"):
+            if sym.name not in self.env:
+                raise InterpError(f"no value for {sym.kind} '{sym.name}'")
+            v = self.env[sym.name]
+            if sym.type.is_triple:
+                v = np.asarray(v, dtype=np.float64)
+                return v.reshape(3, 1) if v.shape == (3,) else v
+            return np.asarray(v, dtype=np.int64 if sym.type == Type.INT else np.float64)
+        key = self._key(sym)
+        if key not in f.values:
+            return _zero(sym.type)
+        return f.values[key]
+
+    def _call(self, e: A.Call, f: Frame, mask: Any) -> Any:
+        target = e.ref
+        if isinstance(target, A.FunctionDecl):
+            return self._user_call(e, target, f, mask)
+        args = [self._eval(a, f, mask) for a in e.args]
+        if e.name == "tex":
+            tex = self.textures.get(args[0])
+            if tex is None:
+                raise InterpError(f"texture '{args[0]}' was not supplied")
+            s = np.asarray(args[1], dtype=np.float64)
+            return np.moveaxis(np.asarray(tex.lookup(s), dtype=np.float64), -1, 0)
+        if e.name == "spline":
+            return self._spline(e, args)
+        return target.impl(*args)
+
+    def _spline(self, e: A.Call, args: list[Any]) -> Any:
+        from .spline import spline
+        basis, t, knots = args[0], np.asarray(args[1], dtype=np.float64), args[2:]
+        if e.type.is_triple:
+            comps = [np.asarray(k, dtype=np.float64).reshape(3, -1) for k in knots]
+            return np.stack([_spline_knots(spline, basis, t, [k[c] for k in comps])
+                             for c in range(3)])
+        return _spline_knots(spline, basis, t, [np.asarray(k, dtype=np.float64) for k in knots])
+
+    def _user_call(self, e: A.Call, fn: A.FunctionDecl, f: Frame, mask: Any) -> Any:
+        callee = Frame(ret_type=fn.ret_type)
+        for a, p in zip(e.args, fn.params):
+            callee.values[id(p.symbol)] = self._eval(a, f, mask)
+        self._exec_block(fn.body, callee, mask)
+        for a, p in zip(e.args, fn.params):
+            if p.is_output:
+                self._store(a, callee.values.get(id(p.symbol), _zero(p.symbol.type)), f, mask)
+        if fn.ret_type is None or fn.ret_type == Type.VOID:
+            return None
+        return callee.result if callee.result is not None else _zero(fn.ret_type)
+
+
+def _spline_knots(spline, basis: str, t: np.ndarray, knots: list[np.ndarray]) -> np.ndarray:
+    """Evaluate a float spline; knots may be uniform (scalars) or vary per sample."""
+    if all(np.ndim(k) == 0 or np.size(k) == 1 for k in knots):
+        return np.asarray(spline(basis, t, [float(np.reshape(k, -1)[0]) for k in knots]))
+    shape = np.broadcast_shapes(np.shape(t), *[np.shape(k) for k in knots])
+    tb = np.broadcast_to(t, shape).reshape(-1)
+    kb = np.stack([np.broadcast_to(k, shape).reshape(-1) for k in knots])
+    out = np.empty(tb.shape)
+    for i in range(tb.size):  # per-sample knots are rare; correctness over speed here
+        out[i] = spline(basis, tb[i:i + 1], kb[:, i])[0]
+    return out.reshape(shape)
+
+
+def _coerce_value(v: Any, t: Type) -> Any:
+    if t == Type.STRING:
+        if not isinstance(v, str):
+            raise InterpError(f"expected a string, got {v!r}")
+        return v
+    if t.is_triple:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+        if a.size == 1:
+            a = np.repeat(a, 3)
+        return a.reshape(3, 1)
+    if t == Type.INT:
+        return np.int64(v)
+    if t == Type.BOOL:
+        return np.bool_(v)
+    return np.float64(v)

@@ -1,0 +1,526 @@
+"""The optimiser: named passes over a copy of the checked AST, run once the scene is
+known (OSL's runtime-optimiser model).
+
+- ``inline``: every user-function call becomes straight-line code (returns become a
+  flag), so later passes see one body and fold across function boundaries.
+- ``specialise``: parameters not marked ``interactive`` and the scene's medium values
+  become constants.
+- ``fold``: constant folding with the interpreter's semantics; ``if`` on a constant
+  keeps one branch.
+- ``dce``: locals never read, and their assignments, are removed.
+
+Each pass returns the body it produced, so ``beamslc compile --emit opt-ir`` can print
+the result of any prefix of the pipeline.
+"""
+from __future__ import annotations
+
+import copy
+import itertools
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from . import ast as A
+from .fold import FoldError, fold
+from .types import Rate, Type
+
+PASSES = ("inline", "specialise", "fold", "dce")
+
+
+@dataclass
+class Specialisation:
+    """Values to bake in: parameters by name and scene globals by name."""
+
+    params: dict[str, Any] = field(default_factory=dict)
+    scene: dict[str, Any] = field(default_factory=dict)
+    interactive: set[str] = field(default_factory=set)
+
+
+def optimise(program: A.Program, spec: Specialisation | None,
+             passes: tuple[str, ...] = PASSES) -> A.Block:
+    """Run ``passes`` on a copy of the shader body and return the new body."""
+    sh = program.shader
+    assert sh is not None
+    memo: dict[int, Any] = {id(f): f for f in program.functions}
+    body: A.Block = copy.deepcopy(sh.body, memo)
+    if "inline" in passes:
+        body = Inliner().block(body)
+    if "specialise" in passes and spec is not None:
+        specialise(body, sh, spec)
+    for _ in range(4):  # folding exposes constants, propagation exposes folds
+        if "fold" in passes:
+            body = fold_block(body)
+            if not propagate_constants(body):
+                break
+        else:
+            break
+    if "dce" in passes:
+        body = dead_code(body, keep_outputs=True)
+    return body
+
+
+def propagate_constants(body: A.Block) -> bool:
+    """Replace reads of locals whose only definition is a literal initialiser."""
+    assigned: set[int] = set()
+    for n in A.walk(body):
+        if isinstance(n, A.Assign):
+            root = n.target
+            while isinstance(root, A.Member):
+                root = root.obj
+            if isinstance(root, A.Name) and root.ref is not None:
+                assigned.add(id(root.ref))
+    consts: dict[int, A.Literal] = {}
+    for n in A.walk(body):
+        if isinstance(n, A.VarDecl) and n.symbol is not None and id(n.symbol) not in assigned \
+                and isinstance(n.init, A.Literal) and n.symbol.kind == "local":
+            consts[id(n.symbol)] = n.init
+    if not consts:
+        return False
+    changed = False
+
+    def repl(name: A.Name) -> A.Expr | None:
+        nonlocal changed
+        if name.ref is not None and id(name.ref) in consts:
+            changed = True
+            lit = consts[id(name.ref)]
+            return A.Literal(lit.value, type=lit.type, rate=Rate.CONSTANT, span=name.span)
+        return None
+
+    _replace_names(body, repl)
+    return changed
+
+
+# ------------------------------------------------------------------ inlining
+
+class Inliner:
+    def __init__(self) -> None:
+        self.counter = itertools.count(1)
+
+    def block(self, blk: A.Block) -> A.Block:
+        out: list[A.Stmt] = []
+        for st in blk.body:
+            out.extend(self.stmt(st))
+        return A.Block(out, span=blk.span)
+
+    def stmt(self, st: A.Stmt) -> list[A.Stmt]:
+        pre: list[A.Stmt] = []
+        if isinstance(st, A.VarDecl):
+            if st.init is not None:
+                st.init = self.expr(st.init, pre)
+            return pre + [st]
+        if isinstance(st, A.Assign):
+            st.value = self.expr(st.value, pre)
+            return pre + [st]
+        if isinstance(st, A.ExprStmt):
+            e = self.expr(st.expr, pre)
+            return pre + ([] if isinstance(e, (A.Name, A.Literal)) or e is None else
+                          [A.ExprStmt(e, span=st.span)])
+        if isinstance(st, A.Block):
+            return [self.block(st)]
+        if isinstance(st, A.If):
+            st.cond = self.expr(st.cond, pre)
+            st.then = self._as_block(st.then)
+            st.other = self._as_block(st.other) if st.other is not None else None
+            return pre + [st]
+        if isinstance(st, A.For):
+            st.body = self._as_block(st.body)
+            return [st]
+        if isinstance(st, A.Return):
+            if st.value is not None:
+                st.value = self.expr(st.value, pre)
+            return pre + [st]
+        raise TypeError(type(st).__name__)
+
+    def _as_block(self, st: A.Stmt) -> A.Block:
+        return self.block(st if isinstance(st, A.Block) else A.Block([st], span=st.span))
+
+    def expr(self, e: A.Expr, pre: list[A.Stmt]) -> A.Expr:
+        for name, val in list(vars(e).items()):
+            if name in ("ref", "type", "rate", "span"):
+                continue
+            if isinstance(val, A.Expr):
+                setattr(e, name, self.expr(val, pre))
+            elif isinstance(val, list) and val and isinstance(val[0], A.Expr):
+                setattr(e, name, [self.expr(x, pre) for x in val])
+        if isinstance(e, A.Call) and isinstance(e.ref, A.FunctionDecl):
+            return self.inline_call(e, e.ref, pre)
+        return e
+
+    def inline_call(self, call: A.Call, fn: A.FunctionDecl, pre: list[A.Stmt]) -> A.Expr:
+        n = next(self.counter)
+        params, body = copy.deepcopy((fn.params, fn.body), {})
+        aliases: dict[int, A.Expr] = {}
+        for p, arg in zip(params, call.args):
+            if p.is_output:
+                aliases[id(p.symbol)] = arg
+            else:
+                sym = p.symbol
+                sym.name = f"{fn.name}_{p.name}"
+                pre.append(A.VarDecl(p.type_name, sym.name, arg, symbol=sym, span=call.span))
+        if aliases:
+            _substitute(body, aliases)
+        ret_sym = None
+        if fn.ret_type not in (None, Type.VOID):
+            ret_sym = A.Symbol(f"{fn.name}_ret{n}", fn.ret_type, "local", Rate.SAMPLE, call.span)
+            pre.append(A.VarDecl(fn.ret_type_name, ret_sym.name, None, symbol=ret_sym,
+                                 span=call.span))
+        done_sym = A.Symbol(f"{fn.name}_done{n}", Type.BOOL, "local", Rate.SAMPLE, call.span)
+        lowered, needs_flag = _lower_returns(body.body, ret_sym, done_sym, top=True)
+        if needs_flag:
+            pre.append(A.VarDecl("bool", done_sym.name,
+                                 A.Literal(False, type=Type.BOOL, rate=Rate.CONSTANT),
+                                 symbol=done_sym, span=call.span))
+        inner = self.block(A.Block(lowered, span=body.span))
+        pre.extend(inner.body)
+        if ret_sym is None:
+            return A.Literal(0, type=Type.INT, rate=Rate.CONSTANT)
+        return A.Name(ret_sym.name, ref=ret_sym, type=ret_sym.type, rate=Rate.SAMPLE,
+                      span=call.span)
+
+
+def _substitute(node: Any, aliases: dict[int, A.Expr]) -> None:
+    """Replace Names of output parameters by (copies of) the caller's argument lvalues."""
+    for n in list(A.walk(node)):
+        for name, val in list(vars(n).items()):
+            if isinstance(val, A.Name) and val.ref is not None and id(val.ref) in aliases:
+                setattr(n, name, copy.deepcopy(aliases[id(val.ref)], {id(s): s for s in
+                        _symbols(aliases[id(val.ref)])}))
+            elif isinstance(val, list):
+                for i, x in enumerate(val):
+                    if isinstance(x, A.Name) and x.ref is not None and id(x.ref) in aliases:
+                        val[i] = copy.deepcopy(aliases[id(x.ref)], {id(s): s for s in
+                                               _symbols(aliases[id(x.ref)])})
+
+
+def _symbols(e: A.Expr) -> list[A.Symbol]:
+    return [n.ref for n in A.walk(e) if isinstance(n, A.Name) and n.ref is not None]
+
+
+def _contains_return(st: A.Stmt) -> bool:
+    return any(isinstance(n, A.Return) for n in A.walk(st))
+
+
+def _lower_returns(stmts: list[A.Stmt], ret: A.Symbol | None, done: A.Symbol,
+                   top: bool) -> tuple[list[A.Stmt], bool]:
+    """Rewrite ``return e`` as ``ret = e; done = true`` and guard what follows."""
+    out: list[A.Stmt] = []
+    needs_flag = False
+    for i, st in enumerate(stmts):
+        rest = stmts[i + 1:]
+        if isinstance(st, A.Return):
+            if st.value is not None and ret is not None:
+                out.append(A.Assign(_name(ret), "=", st.value, span=st.span))
+            if not (top and not rest):
+                out.append(A.Assign(_name(done), "=", A.Literal(True, type=Type.BOOL,
+                                    rate=Rate.CONSTANT), span=st.span))
+                needs_flag = True
+            return out, needs_flag
+        if _contains_return(st):
+            st2, _ = _lower_nested(st, ret, done)
+            out.append(st2)
+            needs_flag = True
+            if rest:
+                tail, _ = _lower_returns(rest, ret, done, top)
+                cond = A.Unary("!", _name(done), type=Type.BOOL, rate=Rate.SAMPLE)
+                out.append(A.If(cond, A.Block(tail), None, span=rest[0].span))
+            return out, True
+        out.append(st)
+    return out, needs_flag
+
+
+def _lower_nested(st: A.Stmt, ret: A.Symbol | None, done: A.Symbol) -> tuple[A.Stmt, bool]:
+    if isinstance(st, A.Block):
+        body, f = _lower_returns(st.body, ret, done, top=False)
+        return A.Block(body, span=st.span), f
+    if isinstance(st, A.If):
+        then, _ = _lower_nested(st.then, ret, done)
+        other = _lower_nested(st.other, ret, done)[0] if st.other is not None else None
+        return A.If(st.cond, then, other, span=st.span), True
+    if isinstance(st, A.For):
+        body, _ = _lower_nested(st.body, ret, done)
+        guard = A.If(A.Unary("!", _name(done), type=Type.BOOL, rate=Rate.SAMPLE), body, None)
+        st.body = A.Block([guard])
+        return st, True
+    if isinstance(st, A.Return):
+        out, _ = _lower_returns([st], ret, done, top=False)
+        return A.Block(out, span=st.span), True
+    return st, False
+
+
+def _name(sym: A.Symbol) -> A.Name:
+    return A.Name(sym.name, ref=sym, type=sym.type, rate=sym.rate, span=sym.span)
+
+
+# ------------------------------------------------------------------ specialisation
+
+def specialise(body: A.Block, sh: A.ShaderDecl, spec: Specialisation) -> None:
+    """Turn non-interactive parameters and scene globals into literals, in place."""
+    def value_of(sym: A.Symbol) -> Any:
+        if sym.kind == "param" and sym.name not in spec.interactive and sym.name in spec.params:
+            return spec.params[sym.name]
+        if sym.kind == "global" and sym.rate == Rate.SCENE and sym.name in spec.scene:
+            return spec.scene[sym.name]
+        return None
+
+    _replace_names(body, lambda n: _literal(value_of(n.ref), n) if n.ref is not None and
+                   value_of(n.ref) is not None else None)
+
+
+def _literal(v: Any, like: A.Expr) -> A.Literal:
+    t = like.type
+    if t is not None and t.is_triple:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+        if a.size == 1:
+            a = np.repeat(a, 3)
+        val: Any = tuple(float(x) for x in a[:3])
+    elif t == Type.INT:
+        val = int(np.asarray(v).reshape(-1)[0])
+    elif t == Type.BOOL:
+        val = bool(np.asarray(v).reshape(-1)[0])
+    elif t == Type.STRING:
+        val = str(v)
+    else:
+        val = float(np.asarray(v).reshape(-1)[0])
+    return A.Literal(val, type=t, rate=Rate.CONSTANT, span=like.span)
+
+
+def _replace_names(node: Any, fn: Callable[[A.Name], A.Expr | None]) -> None:
+    for n in list(A.walk(node)):
+        for name, val in list(vars(n).items()):
+            if name in ("ref", "symbol"):
+                continue
+            if isinstance(val, A.Name) and not _is_target(n, name):
+                r = fn(val)
+                if r is not None:
+                    setattr(n, name, r)
+            elif isinstance(val, list):
+                for i, x in enumerate(val):
+                    if isinstance(x, A.Name):
+                        r = fn(x)
+                        if r is not None:
+                            val[i] = r
+
+
+def _is_target(parent: A.Node, attr: str) -> bool:
+    return isinstance(parent, A.Assign) and attr == "target"
+
+
+# ------------------------------------------------------------------ folding
+
+def _literal_of(value: Any, e: A.Expr) -> A.Literal | None:
+    arr = np.asarray(value)
+    if e.type is None or e.type == Type.STRING:
+        return None
+    if e.type.is_triple:
+        flat = arr.reshape(-1) if arr.size in (1, 3) else None
+        if flat is None:
+            return None
+        if flat.size == 1:
+            flat = np.repeat(flat, 3)
+        return A.Literal(tuple(float(x) for x in flat), type=e.type, rate=Rate.CONSTANT,
+                         span=e.span)
+    if arr.size != 1:
+        return None
+    x = arr.reshape(-1)[0]
+    v: Any = (bool(x) if e.type == Type.BOOL else int(x) if e.type == Type.INT else float(x))
+    return A.Literal(v, type=e.type, rate=Rate.CONSTANT, span=e.span)
+
+
+def fold_expr(e: A.Expr) -> A.Expr:
+    """Fold constant subexpressions bottom-up."""
+    for name, val in list(vars(e).items()):
+        if name in ("ref", "type", "rate", "span"):
+            continue
+        if isinstance(val, A.Expr):
+            setattr(e, name, fold_expr(val))
+        elif isinstance(val, list) and val and isinstance(val[0], A.Expr):
+            setattr(e, name, [fold_expr(x) for x in val])
+    if isinstance(e, A.Literal) or isinstance(e, A.Name) and (e.ref is None or
+                                                             e.ref.kind != "const"):
+        return e
+    try:
+        value = fold(e)
+    except (FoldError, TypeError, ValueError, IndexError):
+        return e
+    lit = _literal_of(value, e)
+    return lit if lit is not None else e
+
+
+def fold_block(blk: A.Block) -> A.Block:
+    out: list[A.Stmt] = []
+    for st in blk.body:
+        out.extend(_fold_stmt(st))
+    return A.Block(out, span=blk.span)
+
+
+def _fold_stmt(st: A.Stmt) -> list[A.Stmt]:
+    if isinstance(st, A.VarDecl):
+        if st.init is not None:
+            st.init = fold_expr(st.init)
+        return [st]
+    if isinstance(st, A.Assign):
+        st.value = fold_expr(st.value)
+        return [st]
+    if isinstance(st, A.ExprStmt):
+        return [A.ExprStmt(fold_expr(st.expr), span=st.span)]
+    if isinstance(st, A.Block):
+        return [fold_block(st)]
+    if isinstance(st, A.If):
+        st.cond = fold_expr(st.cond)
+        then = fold_block(_blk(st.then))
+        other = fold_block(_blk(st.other)) if st.other is not None else None
+        if isinstance(st.cond, A.Literal):
+            taken = then if st.cond.value else other
+            return [taken] if taken is not None else []
+        st.then, st.other = then, other
+        return [st]
+    if isinstance(st, A.For):
+        st.body = fold_block(_blk(st.body))
+        return [st] if st.trip_count != 0 else []
+    if isinstance(st, A.Return):
+        if st.value is not None:
+            st.value = fold_expr(st.value)
+        return [st]
+    raise TypeError(type(st).__name__)
+
+
+def _blk(st: A.Stmt) -> A.Block:
+    return st if isinstance(st, A.Block) else A.Block([st], span=st.span)
+
+
+# ------------------------------------------------------------------ dead code
+
+def dead_code(body: A.Block, keep_outputs: bool = True) -> A.Block:
+    """Remove locals that are never read (iterating until nothing changes)."""
+    while True:
+        read: set[int] = set()
+        for n in A.walk(body):
+            for name, val in vars(n).items():
+                if name in ("ref", "symbol", "target"):
+                    continue
+                for x in (val if isinstance(val, list) else [val]):
+                    if isinstance(x, A.Expr):
+                        for m in A.walk(x):
+                            if isinstance(m, A.Name) and m.ref is not None:
+                                read.add(id(m.ref))
+            if isinstance(n, A.Assign):
+                # reading c.r in an assignment target still needs c's other components
+                t = n.target
+                if isinstance(t, A.Member):
+                    for m in A.walk(t.obj):
+                        if isinstance(m, A.Name) and m.ref is not None:
+                            read.add(id(m.ref))
+                if n.op != "=":
+                    for m in A.walk(t):
+                        if isinstance(m, A.Name) and m.ref is not None:
+                            read.add(id(m.ref))
+        changed = False
+
+        def live(st: A.Stmt) -> bool:
+            nonlocal changed
+            sym = None
+            if isinstance(st, A.VarDecl):
+                sym = st.symbol
+            elif isinstance(st, A.Assign):
+                root = st.target
+                while isinstance(root, A.Member):
+                    root = root.obj
+                sym = root.ref if isinstance(root, A.Name) else None
+            if sym is not None and sym.kind == "local" and id(sym) not in read:
+                changed = True
+                return False
+            return True
+
+        body = _filter(body, live)
+        if not changed:
+            return body
+
+
+def _filter(blk: A.Block, keep: Callable[[A.Stmt], bool]) -> A.Block:
+    out: list[A.Stmt] = []
+    for st in blk.body:
+        if not keep(st):
+            continue
+        if isinstance(st, A.Block):
+            inner = _filter(st, keep)
+            if inner.body:
+                out.append(inner)
+        elif isinstance(st, A.If):
+            st.then = _filter(_blk(st.then), keep)
+            st.other = _filter(_blk(st.other), keep) if st.other is not None else None
+            if st.then.body or (st.other is not None and st.other.body):
+                out.append(st)
+        elif isinstance(st, A.For):
+            st.body = _filter(_blk(st.body), keep)
+            if st.body.body:
+                out.append(st)
+        else:
+            out.append(st)
+    return A.Block(out, span=blk.span)
+
+
+def value_rates(body: A.Block) -> dict[int, Rate]:
+    """Rate of each local after optimisation: the highest rate of any value assigned to
+    it, or SAMPLE when assigned under a per-sample condition (fixed point)."""
+    rates: dict[int, Rate] = {}
+
+    def expr_rate(e: A.Expr) -> Rate:
+        if isinstance(e, A.Literal):
+            return Rate.CONSTANT
+        if isinstance(e, A.Name):
+            s = e.ref
+            if s is None:
+                return Rate.SAMPLE
+            if s.kind in ("local", "outparam"):
+                return rates.get(id(s), Rate.CONSTANT)
+            if s.kind == "output":
+                return Rate.SAMPLE
+            return s.rate
+        kids = [v for k, v in vars(e).items() if k not in ("ref", "type", "rate", "span")]
+        r = Rate.CONSTANT
+        for k in kids:
+            for x in (k if isinstance(k, list) else [k]):
+                if isinstance(x, A.Expr):
+                    r = max(r, expr_rate(x))
+        if isinstance(e, A.Call) and e.name == "tex":
+            r = max(r, Rate.SCENE)
+        return r
+
+    def visit(st: A.Stmt, ctl: Rate) -> bool:
+        changed = False
+        if isinstance(st, A.VarDecl) or isinstance(st, A.Assign):
+            if isinstance(st, A.VarDecl):
+                sym, val = st.symbol, st.init
+            else:
+                root = st.target
+                while isinstance(root, A.Member):
+                    root = root.obj
+                sym, val = root.ref, st.value
+            if sym is not None and sym.kind == "local":
+                r = max(ctl, expr_rate(val) if val is not None else Rate.CONSTANT)
+                if isinstance(st, A.Assign) and st.op != "=":
+                    r = max(r, rates.get(id(sym), Rate.CONSTANT))
+                if r > rates.get(id(sym), Rate.CONSTANT) or id(sym) not in rates:
+                    rates[id(sym)] = max(r, rates.get(id(sym), Rate.CONSTANT))
+                    changed = True
+        elif isinstance(st, A.Block):
+            for s in st.body:
+                changed |= visit(s, ctl)
+        elif isinstance(st, A.If):
+            c = max(ctl, expr_rate(st.cond))
+            changed |= visit(st.then, c)
+            if st.other is not None:
+                changed |= visit(st.other, c)
+        elif isinstance(st, A.For):
+            rates.setdefault(id(st.init.symbol), max(ctl, Rate.SCENE))
+            changed |= visit(st.body, ctl)
+        return changed
+
+    for _ in range(64):
+        if not visit(body, Rate.CONSTANT):
+            break
+    for n in A.walk(body):  # locals that are only declared, never assigned
+        if isinstance(n, A.VarDecl) and n.symbol is not None:
+            rates.setdefault(id(n.symbol), Rate.CONSTANT)
+    return rates

@@ -1,0 +1,215 @@
+"""Rendering: bind a shader, beams, camera and medium, then run the OpenCL kernel
+(``backend="opencl"``) or the float64 reference interpreter (``backend="interp"``)."""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import ast as A
+from .beams import Beams
+from .camera import Camera
+from .compiler import Shader
+from .diagnostics import BeamslError
+from .fold import FoldError, fold
+from .medium import Medium
+from .optimise import Specialisation
+from .shader_kinds import KERNEL_MODELS
+from .texture import Texture, TextureSet, load_texture
+from .types import Type
+
+
+@dataclass
+class RenderOptions:
+    """How to render.  ``specialise``/``binning`` off give the unoptimised baseline."""
+
+    kernel: str = "epanechnikov"
+    lanes: int = 16
+    tile: int = 16
+    binning: bool = True
+    specialise: bool = True
+    time: float = 0.0
+    frame: float = 0.0
+    debug_nan: bool = False
+    device: str | None = None
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kernel not in KERNEL_MODELS:
+            raise BeamslError(f"unknown beam kernel '{self.kernel}' (choose from "
+                              f"{', '.join(KERNEL_MODELS)})")
+        if self.lanes not in (1, 4, 8, 16):
+            raise BeamslError(f"lanes must be 1, 4, 8 or 16, got {self.lanes}")
+        if self.tile < self.lanes or self.tile % self.lanes:
+            raise BeamslError(f"tile ({self.tile}) must be a multiple of lanes ({self.lanes})")
+
+
+@dataclass
+class RenderResult:
+    image: np.ndarray
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+class BoundTexture:
+    """A texture with its wrap mode, as the interpreter looks it up."""
+
+    def __init__(self, texture: Texture, wrap: str | int) -> None:
+        self.texture, self.wrap = texture, wrap
+
+    def lookup(self, s: np.ndarray) -> np.ndarray:
+        return self.texture.lookup(s, self.wrap)
+
+
+def scene_globals(medium: Medium, options: RenderOptions) -> dict[str, Any]:
+    """Values of the scene-rate globals for this render."""
+    return {"sigma_s": medium.sigma_s, "sigma_a": medium.sigma_a, "sigma_t": medium.sigma_t,
+            "phase_model": medium.phase_model, "phase_g": medium.g,
+            "kernel_model": KERNEL_MODELS[options.kernel], "time": float(options.time),
+            "frame": float(options.frame)}
+
+
+def resolve_params(shader: Shader, given: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Every non-attribute parameter's value: given ones validated, the rest from defaults
+    (which may use earlier parameters)."""
+    given = dict(given or {})
+    known = {p.name for p in shader.decl.params if not p.is_attribute}
+    for name in given:
+        if name not in known:
+            import difflib
+            close = difflib.get_close_matches(name, sorted(known), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise BeamslError(f"shader '{shader.name}' has no parameter '{name}'{hint}")
+    values: dict[int, Any] = {}
+    out: dict[str, Any] = {}
+    for p in shader.decl.params:
+        if p.is_attribute or p.symbol is None:
+            continue
+        t = p.symbol.type
+        if p.name in given:
+            v = coerce_param(given[p.name], t, p.name)
+        else:
+            try:
+                v = fold(p.default, lambda s: values.get(id(s)))
+            except FoldError:
+                raise BeamslError(f"cannot evaluate the default of '{p.name}'") from None
+        values[id(p.symbol)] = v
+        out[p.name] = v
+    return out
+
+
+def coerce_param(v: Any, t: Type, name: str) -> Any:
+    """A parameter value from Python/JSON/CLI data, checked against the declared type."""
+    if t == Type.STRING:
+        if not isinstance(v, str):
+            raise BeamslError(f"parameter '{name}' is a string, got {v!r}")
+        return v
+    if isinstance(v, str):
+        try:
+            parts = [float(x) for x in v.replace(",", " ").split()]
+        except ValueError:
+            raise BeamslError(f"parameter '{name}' ({t}) got {v!r}, not a number") from None
+        v = parts if len(parts) != 1 else parts[0]
+    try:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise BeamslError(f"parameter '{name}' ({t}) got {v!r}, not a number") from None
+    if not np.all(np.isfinite(a)):
+        raise BeamslError(f"parameter '{name}' is not finite ({v!r})")
+    if t.is_triple:
+        if a.size == 1:
+            a = np.repeat(a, 3)
+        if a.size != 3:
+            raise BeamslError(f"parameter '{name}' ({t}) needs 1 or 3 numbers, got {a.size}")
+        return a.reshape(3, 1)
+    if a.size != 1:
+        raise BeamslError(f"parameter '{name}' ({t}) needs one number, got {a.size}")
+    if t == Type.INT:
+        if a[0] != np.floor(a[0]):
+            raise BeamslError(f"parameter '{name}' is an int, got {a[0]}")
+        return np.int64(a[0])
+    if t == Type.BOOL:
+        return np.bool_(a[0] != 0)
+    return np.float64(a[0])
+
+
+def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
+                     params: Mapping[str, Any], kernel_names: list[str] | None = None
+                     ) -> dict[str, BoundTexture]:
+    """Texture name -> texture, for every name the shader looks up.  ``textures`` maps
+    names to paths, Textures, or dicts ``{"file": path, "wrap": mode}``; a name not in it
+    is read as a file path."""
+    names = list(shader.result.textures)
+    for p in shader.decl.params:
+        if p.symbol is not None and p.symbol.type == Type.STRING and p.name in params:
+            if _used_as_texture(shader, p.name):
+                names.append(str(params[p.name]))
+    names += [n for n in (kernel_names or []) if n not in names]
+    out: dict[str, BoundTexture] = {}
+    table = dict(textures or {})
+    for name in dict.fromkeys(names):
+        entry = table.get(name, name)
+        wrap: Any = "periodic"
+        if isinstance(entry, Mapping):
+            wrap = entry.get("wrap", "periodic")
+            entry = entry.get("file")
+        if isinstance(entry, BoundTexture):
+            out[name] = entry
+            continue
+        tex = entry if isinstance(entry, Texture) else load_texture(str(entry))
+        out[name] = BoundTexture(tex, wrap)
+    return out
+
+
+def _used_as_texture(shader: Shader, pname: str) -> bool:
+    for n in A.walk(shader.program):
+        if isinstance(n, A.Call) and n.name == "tex" and n.args and isinstance(n.args[0], A.Name) \
+                and n.args[0].id == pname:
+            return True
+    return False
+
+
+def check_finite_camera(camera: Camera) -> None:
+    camera.validate() if hasattr(camera, "validate") else None
+
+
+def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None = None,
+           params: Mapping[str, Any] | None = None, textures: Mapping[str, Any] | None = None,
+           options: RenderOptions | None = None, backend: str = "opencl") -> RenderResult:
+    """Render ``beams`` through ``shader`` seen by ``camera``; returns an (H, W, 3)
+    float32 image (linear radiance) and statistics."""
+    options = options or RenderOptions()
+    medium = medium or Medium()
+    values = resolve_params(shader, params)
+    tex = resolve_textures(shader, textures, values)
+    if backend == "interp":
+        from .render_interp import render_interp
+        return render_interp(shader, beams, camera, medium, values, tex, options)
+    if backend != "opencl":
+        raise BeamslError(f"unknown backend '{backend}' (opencl or interp)")
+    from .render_cl import render_opencl
+    return render_opencl(shader, beams, camera, medium, values, tex, options)
+
+
+def specialisation(shader: Shader, values: Mapping[str, Any], medium: Medium,
+                   options: RenderOptions) -> Specialisation | None:
+    """What to bake into the kernel; None when specialisation is off."""
+    if not options.specialise:
+        return None
+    interactive = {p.name for p in shader.decl.params if p.interactive}
+    return Specialisation(params={k: v for k, v in values.items() if k not in interactive},
+                          scene=scene_globals(medium, options), interactive=interactive)
+
+
+def progress(done: int, total: int, start: float, enabled: bool) -> None:
+    if not enabled or total <= 0:
+        return
+    frac = done / total
+    bar = "#" * int(frac * 30)
+    elapsed = time.perf_counter() - start
+    sys.stderr.write(f"\rrendering [{bar:<30}] {frac * 100:5.1f}%  {elapsed:6.1f}s")
+    if done >= total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()

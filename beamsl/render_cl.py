@@ -1,0 +1,239 @@
+"""The OpenCL host side: device choice, program cache, buffers, launches."""
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .beams import Beams
+from .camera import Camera
+from .compiler import Shader
+from .diagnostics import BeamslError
+from .kernel import BEAM_ROWS, KernelSource
+from .medium import Medium
+from .render import (BoundTexture, RenderOptions, RenderResult, progress, scene_globals,
+                     specialisation)
+from .texture import TextureSet
+
+_CONTEXTS: dict[str, Any] = {}
+_PROGRAMS: dict[str, Any] = {}
+BUILD_OPTIONS: list[str] = []
+
+
+def cache_dir() -> Path:
+    """beamsl's cache directory (XDG), where PoCL keeps compiled kernels."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "beamsl"
+
+
+def _setup_pocl_cache() -> None:
+    if "POCL_CACHE_DIR" not in os.environ:
+        d = cache_dir() / "pocl"
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            os.environ["POCL_CACHE_DIR"] = str(d)
+        except OSError:
+            pass
+
+
+def get_context(device: str | None = None) -> Any:
+    """An OpenCL context.  ``device`` (or $BEAMSL_DEVICE) is ``P`` or ``P:D`` (indices) or
+    a substring of the platform/device name; default: the first device found."""
+    _setup_pocl_cache()
+    import pyopencl as cl
+    spec = device if device is not None else os.environ.get("BEAMSL_DEVICE")
+    key = spec or ""
+    if key in _CONTEXTS:
+        return _CONTEXTS[key]
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error as exc:
+        raise BeamslError(f"no OpenCL platform available ({exc}); install pyopencl[pocl]") from None
+    devices = [(pi, di, p, d) for pi, p in enumerate(platforms)
+               for di, d in enumerate(p.get_devices())]
+    if not devices:
+        raise BeamslError("no OpenCL device found")
+    chosen = devices[0]
+    if spec:
+        parts = spec.split(":")
+        if all(x.isdigit() for x in parts) and len(parts) <= 2:
+            pi, di = int(parts[0]), int(parts[1]) if len(parts) == 2 else 0
+            match = [x for x in devices if x[0] == pi and x[1] == di]
+        else:
+            s = spec.lower()
+            match = [x for x in devices if s in x[2].name.lower() or s in x[3].name.lower()]
+        if not match:
+            listing = "; ".join(f"{pi}:{di} {p.name} / {d.name}" for pi, di, p, d in devices)
+            raise BeamslError(f"no OpenCL device matches '{spec}' (have: {listing})")
+        chosen = match[0]
+    ctx = cl.Context([chosen[3]])
+    _CONTEXTS[key] = ctx
+    return ctx
+
+
+def build_program(ctx: Any, source: str) -> Any:
+    """Build (or fetch from the in-process cache) the program for ``source``."""
+    import pyopencl as cl
+    key = hashlib.sha256((source + repr(BUILD_OPTIONS) + repr(ctx.devices[0].name)).encode()
+                         ).hexdigest()
+    prg = _PROGRAMS.get(key)
+    if prg is None:
+        try:
+            prg = cl.Program(ctx, source).build(options=BUILD_OPTIONS)
+        except cl.RuntimeError as exc:
+            raise BeamslError(f"OpenCL build failed (a beamsl bug; please report it):\n{exc}") \
+                from None
+        _PROGRAMS[key] = prg
+    return prg
+
+
+def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
+    """Planar float32 rows (see kernel.BEAM_ROWS, then attributes) and int32 ids."""
+    n = len(seg.radius)
+    rows = 13 + sum(len(r) for r in ks.attribute_rows.values())
+    buf = np.empty((rows, max(n, 1)), dtype=np.float32)
+    cols = {"sx": seg.start[:, 0], "sy": seg.start[:, 1], "sz": seg.start[:, 2],
+            "dx": seg.direction[:, 0], "dy": seg.direction[:, 1], "dz": seg.direction[:, 2],
+            "len": seg.length, "r": seg.radius, "pr": seg.power[:, 0], "pg": seg.power[:, 1],
+            "pb": seg.power[:, 2], "v0": seg.v0, "total": seg.total_length}
+    if n:
+        for i, name in enumerate(BEAM_ROWS):
+            buf[i, :n] = cols[name]
+        for name, rws in ks.attribute_rows.items():
+            vals = seg.attributes.get(name)
+            if vals is None:
+                vals = np.full(n, np.nan)
+            vals = np.asarray(vals, dtype=np.float32).reshape(n, -1)
+            for j, r in enumerate(rws):
+                buf[r, :n] = vals[:, min(j, vals.shape[1] - 1)]
+    else:
+        buf[:] = 0
+    ids = np.asarray(seg.beam_id, dtype=np.int32) if n else np.zeros(1, np.int32)
+    return buf, ids
+
+
+def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
+                  values: Mapping[str, Any], textures: Mapping[str, BoundTexture],
+                  options: RenderOptions) -> RenderResult:
+    import pyopencl as cl
+    from .binning import bin_segments
+
+    t0 = time.perf_counter()
+    spec = specialisation(shader, values, medium, options)
+    ks = shader.kernel(spec, lanes=options.lanes, tile=options.tile,
+                       all_pairs=not options.binning, debug_nan=options.debug_nan)
+    ctx = get_context(options.device)
+    t_c = time.perf_counter()
+    prg = build_program(ctx, ks.source)
+    t_build = time.perf_counter() - t_c
+    queue = cl.CommandQueue(ctx)
+    seg = beams.segments(camera.position)
+    _fill_default_attributes(shader, seg)
+    W, H, T = camera.width, camera.height, options.tile
+    tiles_x, tiles_y = -(-W // T), -(-H // T)
+    t_b = time.perf_counter()
+    tmax = camera.ray_tmax()
+    has_depth = camera.depth is not None
+    if options.binning:
+        bins = bin_segments(seg, camera, tile=T, depth_tmax=tmax if has_depth else None)
+        offsets = np.asarray(bins.tile_offsets, dtype=np.int32)
+        items = np.asarray(bins.tile_items, dtype=np.int32)
+        pairs = int(offsets[-1])
+    else:
+        offsets = np.zeros(tiles_x * tiles_y + 1, dtype=np.int32)
+        items = np.zeros(1, dtype=np.int32)
+        pairs = len(seg.radius) * tiles_x * tiles_y
+    t_bin = time.perf_counter() - t_b
+    beam_buf, ids = pack_beams(seg, ks)
+    mf = cl.mem_flags
+
+    def buf(a: np.ndarray) -> Any:
+        a = np.ascontiguousarray(a)
+        if a.size == 0:
+            a = np.zeros(1, dtype=a.dtype)
+        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
+
+    out = np.zeros((H, W, 3), dtype=np.float32)
+    out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, out.nbytes)
+    f, r, u = camera.basis()
+    depth_buf = buf(np.asarray(tmax, dtype=np.float32).reshape(-1) if has_depth
+                    else np.zeros(1, np.float32))
+    args: list[Any] = [out_buf, np.int32(W), np.int32(H), np.int32(tiles_x), np.int32(0),
+                       buf(offsets), buf(items), buf(beam_buf), buf(ids),
+                       np.int32(len(seg.radius)), depth_buf, np.int32(has_depth),
+                       *[np.float32(x) for x in camera.position],
+                       *[np.float32(x) for x in f], *[np.float32(x) for x in r],
+                       *[np.float32(x) for x in u],
+                       np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(W / H)]
+    if ks.iface.textures:
+        tset = TextureSet()
+        for name in ks.iface.textures:
+            bt = textures[name]
+            tset.add(bt.texture, bt.wrap)
+        table = tset.table
+        args += [buf(tset.texels.astype(np.float32)), buf(table[:, 0].copy()),
+                 buf(table[:, 1].copy()), buf(table[:, 2].copy())]
+    scene = scene_globals(medium, options)
+    for ct, name, key in ks.iface.scalar_args:
+        args.append(_scalar(key, values, scene, ct))
+    nan_buf = None
+    if options.debug_nan:
+        nan_report = np.array([-1, -1], dtype=np.int32)
+        nan_buf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=nan_report)
+        args.append(nan_buf)
+    kern = prg.bsl_render
+    kern.set_args(*args)
+    ntiles = tiles_x * tiles_y
+    per_tile = ks.items_per_tile
+    # launch in slices so a progress bar can move and no launch runs for minutes
+    slice_tiles = max(1, min(ntiles, 256))
+    t_r = time.perf_counter()
+    done = 0
+    while done < ntiles:
+        count = min(slice_tiles, ntiles - done)
+        kern.set_arg(4, np.int32(done))
+        cl.enqueue_nd_range_kernel(queue, kern, (count * per_tile,), None)
+        queue.finish()
+        done += count
+        progress(done, ntiles, t_r, options.progress and time.perf_counter() - t0 > 1.0)
+    cl.enqueue_copy(queue, out, out_buf)
+    queue.finish()
+    t_render = time.perf_counter() - t_r
+    stats: dict[str, Any] = {"backend": "opencl", "device": ctx.devices[0].name,
+                             "segments": len(seg.radius), "pairs": pairs, "tiles": ntiles,
+                             "build_s": t_build, "bin_s": t_bin, "render_s": t_render,
+                             "total_s": time.perf_counter() - t0, "lanes": options.lanes}
+    if nan_buf is not None:
+        rep = np.empty(2, dtype=np.int32)
+        cl.enqueue_copy(queue, rep, nan_buf)
+        queue.finish()
+        if rep[0] >= 0:
+            stats["nan_pixel"] = (int(rep[0] % W), int(rep[0] // W))
+            stats["nan_segment"] = int(rep[1])
+    return RenderResult(out, stats)
+
+
+def _fill_default_attributes(shader: Shader, seg: Any) -> None:
+    from .fold import fold
+    n = len(seg.radius)
+    for p in shader.decl.params:
+        if p.is_attribute and p.name not in seg.attributes:
+            v = np.asarray(fold(p.default), dtype=np.float64).reshape(-1)
+            seg.attributes[p.name] = np.broadcast_to(v, (n, v.size)).squeeze(-1) if v.size == 1 \
+                else np.broadcast_to(v, (n, v.size))
+
+
+def _scalar(key: str, values: Mapping[str, Any], scene: Mapping[str, Any], ct: str) -> Any:
+    kind, _, name = key.partition(":")
+    idx = None
+    if name.endswith("]"):
+        name, _, i = name[:-1].partition("[")
+        idx = int(i)
+    src = values if kind == "param" else scene
+    v = np.asarray(src[name], dtype=np.float64).reshape(-1)
+    x = v[idx if idx is not None else 0]
+    return np.int32(x) if ct == "int" else np.float32(x)

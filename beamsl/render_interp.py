@@ -1,0 +1,79 @@
+"""The float64 reference renderer: float64 geometry and the reference interpreter over
+every pixel x segment pair.  Slow by design; it is what the kernels are tested against."""
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+import numpy as np
+
+from .beams import Beams
+from .camera import Camera
+from .compiler import Shader
+from .geometry import beam_samples
+from .interp import Interpreter
+from .medium import Medium
+from .render import BoundTexture, RenderOptions, RenderResult, progress, scene_globals
+
+PAIRS_PER_CHUNK = 1_000_000
+
+
+def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
+                  values: Mapping[str, Any], textures: Mapping[str, BoundTexture],
+                  options: RenderOptions) -> RenderResult:
+    t0 = time.perf_counter()
+    cam = np.asarray(camera.position, dtype=np.float64)
+    seg = beams.segments(cam, dtype=np.float64)
+    dirs = camera.ray_directions().reshape(-1, 3)
+    tmax = camera.ray_tmax().reshape(-1)
+    npix, nseg = dirs.shape[0], len(seg.radius)
+    interp = Interpreter(shader.program, values, textures)
+    scene = scene_globals(medium, options)
+    attrs = _attributes(shader, seg)
+    out = np.zeros((npix, 3), dtype=np.float64)
+    step = max(1, PAIRS_PER_CHUNK // max(nseg, 1))
+    hits = 0
+    for p0 in range(0, npix if nseg else 0, step):
+        p1 = min(npix, p0 + step)
+        smp = beam_samples(dirs[p0:p1, None, :], tmax[p0:p1, None], seg.start[None],
+                           seg.direction[None], seg.length[None], seg.radius[None])
+        pi, si = np.nonzero(smp["hit"])
+        if pi.size == 0:
+            continue
+        hits += pi.size
+        env: dict[str, Any] = dict(scene)
+        for name in ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta"):
+            env[name] = smp[name][pi, si]
+        env["v"] = smp["v"][pi, si] + seg.v0[si]
+        env["P"] = (smp["p"][pi, si] + cam).T
+        env["I"] = dirs[p0 + pi].T
+        env["beamID"] = seg.beam_id[si].astype(np.int64)
+        env["power"] = seg.power[si].T
+        env["radius"] = seg.radius[si]
+        env["length"] = seg.total_length[si]
+        env["beam_dir"] = seg.direction[si].T
+        env["beam_start"] = (seg.start[si] + cam).T
+        for name, a in attrs.items():
+            env[name] = a[si].T if a.ndim == 2 else a[si]
+        res = interp.run(env, pi.size)["contribution"]
+        np.add.at(out, p0 + pi, res.T)
+        progress(p1, npix, t0, options.progress and time.perf_counter() - t0 > 1.0)
+    image = out.reshape(camera.height, camera.width, 3)
+    stats = {"backend": "interp", "segments": nseg, "pairs": hits,
+             "total_s": time.perf_counter() - t0}
+    return RenderResult(image, stats)
+
+
+def _attributes(shader: Shader, seg: Any) -> dict[str, np.ndarray]:
+    from .fold import fold
+    out: dict[str, np.ndarray] = {}
+    n = len(seg.radius)
+    for p in shader.decl.params:
+        if not p.is_attribute:
+            continue
+        if p.name in seg.attributes:
+            out[p.name] = np.asarray(seg.attributes[p.name], dtype=np.float64)
+        else:
+            v = np.asarray(fold(p.default), dtype=np.float64).reshape(-1)
+            out[p.name] = np.broadcast_to(v, (n, v.size)) if v.size > 1 else np.full(n, v[0])
+    return out

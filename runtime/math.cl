@@ -1,0 +1,79 @@
+/* Math with beamsl's defined edge cases (beamsl/semantics.py is the reference):
+ * division by zero gives 0, sqrt/log/pow/acos never produce NaN from a legal float,
+ * exp saturates.  Each function exists for scalars (_s) and lanes (_v).
+ */
+#define BSL_MATH_TEMPLATE(T, IT, SFX, BC)                                              \
+inline T bsl_div##SFX(T a, T b) { return select(a / b, BC(0.0f), (IT)(b == BC(0.0f))); }  \
+inline T bsl_fmod##SFX(T a, T b) { return select(fmod(a, b), BC(0.0f), (IT)(b == BC(0.0f))); } \
+inline T bsl_mod##SFX(T a, T b) {                                                      \
+    T q = select(b, BC(1.0f), (IT)(b == BC(0.0f)));                                    \
+    return select(a - q * floor(a / q), BC(0.0f), (IT)(b == BC(0.0f)));                \
+}                                                                                      \
+inline T bsl_sqrt##SFX(T x) { return sqrt(fmax(x, BC(0.0f))); }                        \
+inline T bsl_inversesqrt##SFX(T x) {                                                   \
+    return select(BC(0.0f), rsqrt(fmax(x, BC(BSL_FLT_MIN))), (IT)(x > BC(0.0f)));      \
+}                                                                                      \
+inline T bsl_log##SFX(T x) { return log(fmax(x, BC(BSL_FLT_MIN))); }                   \
+inline T bsl_log2##SFX(T x) { return log2(fmax(x, BC(BSL_FLT_MIN))); }                 \
+inline T bsl_log10##SFX(T x) { return log10(fmax(x, BC(BSL_FLT_MIN))); }               \
+inline T bsl_exp##SFX(T x) { return exp(fmin(x, BC(88.0f))); }                         \
+inline T bsl_exp2##SFX(T x) { return exp2(fmin(x, BC(126.95622f))); }                  \
+inline T bsl_acos##SFX(T x) { return acos(clamp(x, BC(-1.0f), BC(1.0f))); }            \
+inline T bsl_asin##SFX(T x) { return asin(clamp(x, BC(-1.0f), BC(1.0f))); }            \
+inline T bsl_fract##SFX(T x) { return x - floor(x); }                                  \
+inline T bsl_clamp##SFX(T x, T lo, T hi) { return fmin(fmax(x, lo), hi); }             \
+inline T bsl_smoothstep##SFX(T e0, T e1, T x) {                                        \
+    T t = clamp(bsl_div##SFX(x - e0, e1 - e0), BC(0.0f), BC(1.0f));                    \
+    T s = t * t * (BC(3.0f) - BC(2.0f) * t);                                           \
+    return select(s, step(e0, x), (IT)(e0 == e1));                                     \
+}                                                                                      \
+inline T bsl_pow##SFX(T x, T y) {                                                      \
+    T mag = pow(fabs(x), y);                                                           \
+    IT is_int = (IT)(floor(y) == y);                                                   \
+    IT odd = is_int & (IT)(fmod(fabs(y), BC(2.0f)) == BC(1.0f));                       \
+    T neg = select(BC(0.0f), select(mag, -mag, odd), is_int);                          \
+    T r = select(mag, neg, (IT)(x < BC(0.0f)));                                        \
+    r = select(r, BC(0.0f), (IT)(x == BC(0.0f)));                                      \
+    return select(r, BC(1.0f), (IT)(y == BC(0.0f)));                                   \
+}
+
+#define BSL_BC_S(x) (x)
+#define BSL_BC_V(x) ((vfloat)(x))
+BSL_MATH_TEMPLATE(float, int, _s, BSL_BC_S)
+#if BSL_LANES > 1
+BSL_MATH_TEMPLATE(vfloat, vint, _v, BSL_BC_V)
+#else
+#define bsl_div_v bsl_div_s
+#define bsl_fmod_v bsl_fmod_s
+#define bsl_mod_v bsl_mod_s
+#define bsl_sqrt_v bsl_sqrt_s
+#define bsl_inversesqrt_v bsl_inversesqrt_s
+#define bsl_log_v bsl_log_s
+#define bsl_log2_v bsl_log2_s
+#define bsl_log10_v bsl_log10_s
+#define bsl_exp_v bsl_exp_s
+#define bsl_exp2_v bsl_exp2_s
+#define bsl_acos_v bsl_acos_s
+#define bsl_asin_v bsl_asin_s
+#define bsl_fract_v bsl_fract_s
+#define bsl_clamp_v bsl_clamp_s
+#define bsl_smoothstep_v bsl_smoothstep_s
+#define bsl_pow_v bsl_pow_s
+#endif
+
+/* Integer division and remainder, 0 for a zero divisor (C truncation otherwise). */
+inline int bsl_idiv_s(int a, int b) { return b == 0 ? 0 : a / (b == 0 ? 1 : b); }
+inline int bsl_imod_s(int a, int b) { return b == 0 ? 0 : a % (b == 0 ? 1 : b); }
+#if BSL_LANES > 1
+inline vint bsl_idiv_v(vint a, vint b) {
+    vint s = select(b, (vint)(1), b == (vint)(0));
+    return select(a / s, (vint)(0), b == (vint)(0));
+}
+inline vint bsl_imod_v(vint a, vint b) {
+    vint s = select(b, (vint)(1), b == (vint)(0));
+    return select(a % s, (vint)(0), b == (vint)(0));
+}
+#else
+#define bsl_idiv_v bsl_idiv_s
+#define bsl_imod_v bsl_imod_s
+#endif
