@@ -52,7 +52,7 @@ def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
         env["radius"] = seg.radius[si]
         env["length"] = seg.total_length[si]
         env["beam_dir"] = seg.direction[si].T
-        env["beam_start"] = (seg.start[si] + cam).T
+        env["beam_start"] = (seg.beam_start[si] + cam).T
         for name, a in attrs.items():
             env[name] = a[si].T if a.ndim == 2 else a[si]
         res = interp.run(env, pi.size)["contribution"]
