@@ -188,7 +188,7 @@ class CodeGen:
             return V(["ax", "ay", "az"], True, t)
         beam = {"beamID": ["b_id"], "power": ["b_pr", "b_pg", "b_pb"], "radius": ["b_r"],
                 "length": ["b_total"], "beam_dir": ["b_dx", "b_dy", "b_dz"],
-                "beam_start": ["(b_sx + cam_x)", "(b_sy + cam_y)", "(b_sz + cam_z)"]}
+                "beam_start": ["(b_bx + cam_x)", "(b_by + cam_y)", "(b_bz + cam_z)"]}
         if name in beam:
             return V(beam[name], False, t)
         return self.scalar_arg(f"scene:{name}", f"g_{name}", t)

@@ -9,7 +9,8 @@ from .codegen_cl import CodeGen, KernelInterface, read_runtime
 from .shader_kinds import ShaderKind
 from .types import Type
 
-BEAM_ROWS = ("sx", "sy", "sz", "dx", "dy", "dz", "len", "r", "pr", "pg", "pb", "v0", "total")
+BEAM_ROWS = ("sx", "sy", "sz", "dx", "dy", "dz", "len", "r", "pr", "pg", "pb", "v0", "total",
+             "bx", "by", "bz")
 ACC_BLOCK = 256  # beams summed per partial sum before it joins the pixel total
 
 

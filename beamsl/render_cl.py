@@ -94,12 +94,13 @@ def build_program(ctx: Any, source: str) -> Any:
 def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
     """Planar float32 rows (see kernel.BEAM_ROWS, then attributes) and int32 ids."""
     n = len(seg.radius)
-    rows = 13 + sum(len(r) for r in ks.attribute_rows.values())
+    rows = len(BEAM_ROWS) + sum(len(r) for r in ks.attribute_rows.values())
     buf = np.empty((rows, max(n, 1)), dtype=np.float32)
     cols = {"sx": seg.start[:, 0], "sy": seg.start[:, 1], "sz": seg.start[:, 2],
             "dx": seg.direction[:, 0], "dy": seg.direction[:, 1], "dz": seg.direction[:, 2],
             "len": seg.length, "r": seg.radius, "pr": seg.power[:, 0], "pg": seg.power[:, 1],
-            "pb": seg.power[:, 2], "v0": seg.v0, "total": seg.total_length}
+            "pb": seg.power[:, 2], "v0": seg.v0, "total": seg.total_length,
+            "bx": seg.beam_start[:, 0], "by": seg.beam_start[:, 1], "bz": seg.beam_start[:, 2]}
     if n:
         for i, name in enumerate(BEAM_ROWS):
             buf[i, :n] = cols[name]
@@ -185,7 +186,7 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
         nan_report = np.array([-1, -1], dtype=np.int32)
         nan_buf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=nan_report)
         args.append(nan_buf)
-    kern = prg.bsl_render
+    kern = cl.Kernel(prg, "bsl_render")
     kern.set_args(*args)
     ntiles = tiles_x * tiles_y
     per_tile = ks.items_per_tile

@@ -1,0 +1,11 @@
+"""Test configuration: the repository root on sys.path (for benchmarks.peers) and the
+tests folder (for the shared reference and helper modules)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+for p in (ROOT, ROOT / "tests"):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
