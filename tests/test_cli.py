@@ -1,0 +1,125 @@
+"""beamslc end to end: commands, flags, exit codes, error messages, atomic outputs."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from beamsl.cli import main
+from beamsl.image_io import read_image
+
+ROOT = Path(__file__).resolve().parent.parent
+SPOT = ROOT / "examples" / "spot_fog"
+
+
+def run(args: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "beamsl.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture()
+def scene_dir(tmp_path: Path) -> Path:
+    for f in SPOT.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    data = json.loads((tmp_path / "scene.json").read_text())
+    data["camera"].update(width=64, height=36)
+    data["beams"]["count"] = 500
+    (tmp_path / "scene.json").write_text(json.dumps(data))
+    return tmp_path
+
+
+def test_render_png_and_exr_with_metadata(scene_dir: Path, capsys) -> None:
+    exr, png = scene_dir / "out.exr", scene_dir / "out.png"
+    assert main(["render", str(scene_dir / "scene.json"), "-o", str(exr), "--float", "--quiet"]) == 0
+    assert main(["render", str(scene_dir / "scene.json"), "-o", str(png), "--quiet"]) == 0
+    img = read_image(exr)
+    assert img.shape == (36, 64, 3) and np.isfinite(img).all() and img.max() > 0
+    import OpenImageIO as oiio
+    spec = oiio.ImageInput.open(str(exr)).spec()
+    assert spec.get_string_attribute("beamsl:shader") == "physical"
+    assert spec.get_int_attribute("beamsl:beams") == 500
+    lin = read_image(png)
+    assert lin.shape[:2] == (36, 64) and lin.max() > 0
+
+
+def test_param_size_and_backend_flags(scene_dir: Path) -> None:
+    out = scene_dir / "a.exr"
+    assert main(["render", str(scene_dir / "scene.json"), "-o", str(out), "--size", "20x10",
+                 "--backend", "interp", "--quiet", "--float"]) == 0
+    b = scene_dir / "b.exr"
+    assert main(["render", str(scene_dir / "scene.json"), "-o", str(b), "--size", "20x10",
+                 "--quiet", "--float"]) == 0
+    x, y = read_image(out), read_image(b)
+    assert x.shape == (10, 20, 3)
+    assert np.linalg.norm(x - y) / np.linalg.norm(x) < 1e-5
+
+
+def test_errors_name_the_place_and_exit_nonzero(scene_dir: Path) -> None:
+    bad = scene_dir / "bad.json"
+    bad.write_text('{\n  "shader": "physical.bsl",\n  "camera": {,}\n}\n')
+    r = run(["render", str(bad), "-o", str(scene_dir / "x.exr")])
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert f"{bad}:3:" in r.stderr and "error: invalid JSON" in r.stderr
+    data = json.loads((scene_dir / "scene.json").read_text())
+    data["camera"]["fvo"] = 3
+    bad.write_text(json.dumps(data))
+    r = run(["render", str(bad), "-o", str(scene_dir / "x.exr")])
+    assert r.returncode == 1 and "unknown key 'camera.fvo'" in r.stderr and "did you mean 'fov'" in r.stderr
+    r = run(["render", str(scene_dir / "scene.json"), "-o", str(scene_dir / "x.exr"),
+             "--param", "nope=1"])
+    assert r.returncode == 1 and "no parameter 'nope'" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_failed_render_keeps_existing_output(scene_dir: Path) -> None:
+    out = scene_dir / "keep.exr"
+    out.write_bytes(b"precious")
+    r = run(["render", str(scene_dir / "scene.json"), "-o", str(out), "--size", "0x5"])
+    assert r.returncode == 1 and out.read_bytes() == b"precious"
+    assert not [p for p in scene_dir.iterdir() if p.name.startswith(".keep")]
+
+
+def test_check_info_compile(tmp_path: Path) -> None:
+    src = tmp_path / "s.bsl"
+    src.write_text('shader s(float k = 2 [[ string help = "gain", float min = 0 ]],\n'
+                   '         attribute float spread = 1)\n{\n    fb = exp(-k * sigma_t * v) * spread;\n}\n')
+    r = run(["check", str(src)])
+    assert r.returncode == 0, r.stderr
+    r = run(["info", str(src), "--json"])
+    info = json.loads(r.stdout)
+    assert info["parameters"][0]["name"] == "k" and info["parameters"][0]["metadata"]["min"] == 0
+    assert info["attributes"][0]["name"] == "spread"
+    assert "exp" in info["builtins"] and info["outputs_physical"] == ["fe", "ff", "ft"]
+    out = tmp_path / "s.cl"
+    r = run(["compile", str(src), "-o", str(out), "--param", "k=3"])
+    assert r.returncode == 0, r.stderr
+    cl = out.read_text()
+    assert "__kernel void bsl_render" in cl and "// s.bsl:4" in cl
+    r = run(["compile", str(src), "-E", "opt-ir", "--param", "k=3"])
+    assert "-3.0" in r.stdout or "(-3.0" in r.stdout, r.stdout
+
+
+def test_check_reports_errors_with_position(tmp_path: Path) -> None:
+    src = tmp_path / "e.bsl"
+    src.write_text("shader e()\n{\n    fb = exp(-sigma_tt * v);\n    ft = 1 + \"x\";\n}\n")
+    r = run(["check", str(src)])
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert f"{src}:3:15: error[E100]: unknown name 'sigma_tt'" in r.stderr
+    assert "did you mean 'sigma_t'" in r.stderr
+    assert f"{src}:4:" in r.stderr
+    r = run(["check", "--json", str(src)])
+    diags = json.loads(r.stdout)
+    assert len(diags) == 2 and diags[0]["code"] == "E100" and diags[0]["span"]["line"] == 3
+
+
+def test_help_and_usage() -> None:
+    assert run(["--help"]).returncode == 0
+    r = run(["render", "--help"])
+    assert r.returncode == 0 and "--param" in r.stdout
+    assert run([]).returncode == 2

@@ -1,0 +1,26 @@
+"""README.md tells the truth: its Python example runs, its commands exist."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_readme_python_example_runs(monkeypatch) -> None:
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks
+    monkeypatch.chdir(ROOT)
+    ns: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), ns)
+    assert ns["image"].shape == (180, 320, 3) and ns["image"].max() > 0
+    assert ns["image2"].shape[2] == 3
+
+
+def test_readme_starts_with_install_and_test_commands() -> None:
+    text = (ROOT / "README.md").read_text()
+    cmds = re.findall(r"```sh\n(.*?)\n```", text, re.S)[:2]
+    assert "pip install" in cmds[0] and "beamslc render" in cmds[0]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert cmds[1].strip() in ci
