@@ -65,6 +65,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--lanes", type=int, choices=[1, 4, 8, 16])
     p.add_argument("--no-binning", action="store_true", help="test every beam at every pixel")
     p.add_argument("-O0", dest="opt0", action="store_true", help="no specialisation")
+    p.add_argument("--cull", type=float, metavar="TOL",
+                   help="skip beams that cannot add more than TOL to any pixel (physical "
+                        "shaders); the error bound is printed")
     p.add_argument("--half", dest="dtype", action="store_const", const="half", default="half",
                    help="EXR pixels as half floats (default)")
     p.add_argument("--float", dest="dtype", action="store_const", const="float",
@@ -210,7 +213,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             raise BeamslError(f"--size needs WxH with positive integers, got '{args.size}'") \
                 from None
         ov["size"] = (w, h)
-    for k, v in (("lanes", args.lanes),):
+    for k, v in (("lanes", args.lanes), ("cull_tolerance", args.cull)):
         if v is not None:
             ov["render"][k] = v
     if args.no_binning:
@@ -243,6 +246,9 @@ def cmd_render(args: argparse.Namespace) -> int:
             "beams": len(scene.beams), "segments": res.stats.get("segments", 0),
             "render_time_s": round(time.perf_counter() - t0, 4), "backend": args.backend}
     write_image(output, img, meta, dtype=args.dtype)
+    if not args.quiet and res.stats.get("culled"):
+        print(f"culled {res.stats['culled']} segments; added error <= "
+              f"{res.stats['cull_error_bound']:.3g} per pixel", file=sys.stderr)
     if not args.quiet:
         print(f"wrote {output} ({img.shape[1]}x{img.shape[0]}, {len(scene.beams)} beams, "
               f"{time.perf_counter() - t0:.2f}s)", file=sys.stderr)

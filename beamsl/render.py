@@ -36,6 +36,7 @@ class RenderOptions:
     debug_nan: bool = False
     device: str | None = None
     progress: bool = False
+    cull_tolerance: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kernel not in KERNEL_MODELS:
@@ -43,6 +44,8 @@ class RenderOptions:
                               f"{', '.join(KERNEL_MODELS)})")
         if self.lanes not in (1, 4, 8, 16):
             raise BeamslError(f"lanes must be 1, 4, 8 or 16, got {self.lanes}")
+        if not (np.isfinite(self.cull_tolerance) and self.cull_tolerance >= 0):
+            raise BeamslError(f"cull_tolerance must be >= 0, got {self.cull_tolerance}")
         if self.tile < self.lanes or self.tile % self.lanes:
             raise BeamslError(f"tile ({self.tile}) must be a multiple of lanes ({self.lanes})")
 
@@ -169,10 +172,6 @@ def _used_as_texture(shader: Shader, pname: str) -> bool:
                 and n.args[0].id == pname:
             return True
     return False
-
-
-def check_finite_camera(camera: Camera) -> None:
-    camera.validate() if hasattr(camera, "validate") else None
 
 
 def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None = None,

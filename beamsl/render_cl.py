@@ -134,6 +134,12 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     queue = cl.CommandQueue(ctx)
     seg = beams.segments(camera.position)
     _fill_default_attributes(shader, seg)
+    culled, cull_bound = 0, 0.0
+    if options.cull_tolerance > 0 and not shader.decl.outputs_written:
+        from .culling import cull
+        keep, cull_bound = cull(seg, medium, options.kernel, options.cull_tolerance)
+        culled = len(seg.radius) - len(keep)
+        seg = _subset(seg, keep)
     W, H, T = camera.width, camera.height, options.tile
     tiles_x, tiles_y = -(-W // T), -(-H // T)
     t_b = time.perf_counter()
@@ -207,7 +213,8 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     stats: dict[str, Any] = {"backend": "opencl", "device": ctx.devices[0].name,
                              "segments": len(seg.radius), "pairs": pairs, "tiles": ntiles,
                              "build_s": t_build, "bin_s": t_bin, "render_s": t_render,
-                             "total_s": time.perf_counter() - t0, "lanes": options.lanes}
+                             "total_s": time.perf_counter() - t0, "lanes": options.lanes,
+                             "culled": culled, "cull_error_bound": cull_bound}
     if nan_buf is not None:
         rep = np.empty(2, dtype=np.int32)
         cl.enqueue_copy(queue, rep, nan_buf)
@@ -216,6 +223,17 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
             stats["nan_pixel"] = (int(rep[0] % W), int(rep[0] // W))
             stats["nan_segment"] = int(rep[1])
     return RenderResult(out, stats)
+
+
+def _subset(seg: Any, keep: np.ndarray) -> Any:
+    import dataclasses
+    fields = {f.name: getattr(seg, f.name) for f in dataclasses.fields(seg)}
+    for k, v in fields.items():
+        if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == len(seg.radius) \
+                and k != "camera_position":
+            fields[k] = v[keep]
+    fields["attributes"] = {k: v[keep] for k, v in seg.attributes.items()}
+    return type(seg)(**fields)
 
 
 def _fill_default_attributes(shader: Shader, seg: Any) -> None:

@@ -49,7 +49,7 @@ SCHEMA: dict[str, Any] = {
         "c1": None, "c2": None, "power": None, "albedo": None, "z": None}},
     "beams": None, "textures": None,
     "render": {"kernel": None, "lanes": None, "tile": None, "binning": None,
-               "specialise": None, "time": None, "frame": None},
+               "specialise": None, "time": None, "frame": None, "cull_tolerance": None},
     "output": None,
 }
 GENERATOR_KEYS = {"generator", "position", "direction", "cone_angle", "power", "count",

@@ -115,3 +115,25 @@ def test_spot_light_converges_to_single_scattering_quadrature() -> None:
     print("spot convergence (beams, rel L2):", list(zip(counts, errors)))
     assert errors[0] > errors[1] > errors[2]
     assert errors[-1] < 0.03
+
+
+def test_contribution_culling_stays_within_its_reported_bound() -> None:
+    from beamsl.generate import spot_light_beams
+    med = beamsl.Medium(sigma_s=0.3, sigma_a=0.2)
+    beams = spot_light_beams(SPOT["position"], SPOT["direction"], SPOT["cone"],
+                             SPOT["power"] * 0.05, 3000, 0.05, sigma_t=med.sigma_t, bounds=BOUNDS)
+    far = beamsl.Beams(start=[[0, 0, -40.0]], direction=[[1, 0, 0]], length=[3.0],
+                       radius=[0.05], power=[[0.01, 0.01, 0.01]])
+    beams = beamsl.Beams.concat([beams, far])
+    cam = beamsl.Camera(position=(0, 0.3, 5), look_at=(0, 0.3, 0), fov=60, width=32, height=24)
+    full = beamsl.render(PHYSICAL, beams, cam, med)
+    culled = beamsl.render(PHYSICAL, beams, cam, med, options=RenderOptions(cull_tolerance=3e-5))
+    st = culled.stats
+    assert 0 < st["culled"] < full.stats["segments"] and full.stats["culled"] == 0
+    diff = float(np.abs(full.image.astype(float) - culled.image).max())
+    print(f"culled {st['culled']} of {full.stats['segments']} segments; max pixel "
+          f"change {diff:.3g} <= bound {st['cull_error_bound']:.3g}")
+    assert diff <= st["cull_error_bound"] * (1 + 1e-5) + 1e-7
+    art = beamsl.compile("shader a() { fe = 1; }")
+    assert beamsl.render(art, beams, cam, med,
+                         options=RenderOptions(cull_tolerance=1.0)).stats["culled"] == 0
