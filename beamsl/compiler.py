@@ -155,16 +155,16 @@ def compile(source: str | Path, *, filename: str | None = None,
     if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
                                     and source.endswith(".bsl")):
         path = Path(source)
+        from .preprocess import decode_source
         try:
             data = path.read_bytes()
         except OSError as exc:
-            raise CompileError([Diagnostic("error", "E001", f"cannot read shader: "
+            raise CompileError([Diagnostic("error", "E043", f"cannot read shader: "
                                            f"{exc.strerror or exc}", _file_span(str(path)))])
-        try:
-            text = data.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise CompileError([Diagnostic("error", "E001", f"not UTF-8 text (byte "
-                                           f"{exc.start})", _file_span(str(path)))])
+        decoded = decode_source(data, filename or str(path), sink)
+        if decoded is None:
+            raise CompileError(sink.sorted(), sources)
+        text = decoded
         name = filename or str(path)
         include = [path.parent, *include]
     else:

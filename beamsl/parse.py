@@ -101,7 +101,7 @@ _INT = re.compile(r"\d+")
 _ESCAPES = {"n": "\n", "t": "\t", "r": "\r", "\\": "\\", '"': '"', "'": "'", "0": "\0"}
 
 
-Pos = tuple  # (file, line, col, end_line, end_col)
+Pos = tuple[str, int, int, int, int]  # file, line, col, end_line, end_col
 
 
 class Tok:
@@ -185,12 +185,16 @@ def lex(pp: Preprocessed) -> _Lexed:
             if start < skip_to:
                 continue
             text = m.group()
-            where = (fname, lno, base + start, lno, base + end) if simple else _position(segs, start, end)
+            if simple:
+                where = (fname, lno, base + start, lno, base + end)
+            else:
+                where = _position(segs, start, end)
             if kind == "name":
                 add(Tok(keywords.get(text, "NAME"), text, where))
             elif kind == "p":
                 ty = punct[text]
-                if ty == "RSQB" and brackets and brackets[-1].type == "LMETA" and line[end:end + 1] == "]":
+                if (ty == "RSQB" and brackets and brackets[-1].type == "LMETA"
+                        and line[end:end + 1] == "]"):
                     ty, text, skip_to = "RMETA", "]]", end + 1
                     where = (fname, lno, base + start, lno, base + end + 1) if simple else \
                         _position(segs, start, end + 1)
@@ -314,6 +318,7 @@ class _Decls(list):
 class _Ctx:
     def __init__(self, sink: DiagnosticSink) -> None:
         self.sink = sink
+        self.no_default: dict[int, Span] = {}  # id(ShaderParam) -> where its name is
 
 
 _CTX: contextvars.ContextVar[_Ctx] = contextvars.ContextVar("beamsl_parse_ctx")
@@ -501,19 +506,28 @@ class _Builder(Transformer):
         default = next((x for x in c if isinstance(x, ast.Expr)), None)
         meta = next((x for x in c if isinstance(x, list)), [])
         span = _span(c)
+        missing = default is None
         if default is None:
-            _error("E017", f"shader parameter '{nm.value}' needs a default value "
-                           f"({ty.value} {nm.value} = ...)", _tok_span(nm))
             default = ast.Literal(0, span=_tok_span(nm))
-        return ast.ShaderParam(ty.value, nm.value, default, meta,
-                               is_attribute=bool(_toks(c, "ATTRIBUTE")), span=span)
+        param = ast.ShaderParam(ty.value, nm.value, default, meta,
+                                is_attribute=bool(_toks(c, "ATTRIBUTE")), span=span)
+        if missing:  # reported with the shader, which may turn out not to be one
+            _CTX.get().no_default[id(param)] = _tok_span(nm)
+        return param
 
     def shader(self, c: list) -> ast.ShaderDecl:
         kind = c[0].value
+        params = [p for p in c if isinstance(p, ast.ShaderParam)]
+        no_default = _CTX.get().no_default
         if kind not in SHADER_KINDS:
             known = ", ".join(sorted(SHADER_KINDS))
-            _error("E018", f"unknown shader kind '{kind}' (known kinds: {known})", _tok_span(c[0]))
-        params = [p for p in c if isinstance(p, ast.ShaderParam)]
+            _error("E018", f"'{kind}' is neither a type nor a shader kind (shader kinds: {known})",
+                   _tok_span(c[0]))
+        else:
+            for p in params:
+                if id(p) in no_default:
+                    _error("E017", f"shader parameter '{p.name}' needs a default value "
+                                   f"({p.type_name} {p.name} = ...)", no_default[id(p)])
         return ast.ShaderDecl(kind, c[1].value, params, c[-1], span=_span(c))
 
     def const_decl(self, c: list) -> ast.ConstDecl:
@@ -543,27 +557,28 @@ class _TokenListLexer(Lexer):
 
 
 class _Tables:
-    """lark's LALR table in a form that is quick to run: per state, terminal or rule name
-    to either a next state (an int: shift or goto) or a reduction (size, rule name,
-    callback, or None for rules that only pass their single child up)."""
+    """lark's LALR table in a form that is quick to run: states are list indices; per state,
+    a terminal or rule name maps to a next state (an int: shift or goto) or a reduction
+    (size, rule name, callback, or None for rules that only pass their one child up)."""
 
     def __init__(self, lark: Lark) -> None:
         conf = lark.parse_interactive(None).parser_state.parse_conf
-        self.start = conf.start_state
-        self.end = conf.end_state
-        self.actions: dict[Any, dict[str, Any]] = {}
-        for state, row in conf.states.items():
+        ids = {state: k for k, state in enumerate(conf.states)}
+        self.start = ids[conf.start_state]
+        self.end = ids[conf.end_state]
+        self.actions: list[dict[str, Any]] = []
+        for row in conf.states.values():
             out: dict[str, Any] = {}
             for sym, (action, arg) in row.items():
                 if action is Shift:
-                    out[sym] = arg
+                    out[sym] = ids[arg]
                 else:
                     passthrough = (arg.options.expand1 and arg.alias is None
                                    and len(arg.expansion) == 1 and not arg.options.empty_indices
                                    and not arg.expansion[0].is_term)
                     out[sym] = (len(arg.expansion), arg.origin.name,
                                 None if passthrough else conf.callbacks[arg])
-            self.actions[state] = out
+            self.actions.append(out)
 
     def accepted(self, stack: list, types: Sequence[str]) -> int:
         """How many of ``types`` the automaton in configuration ``stack`` accepts in a row."""
@@ -629,6 +644,9 @@ def _describe_expected(expected: Iterable[str]) -> str:
     grouped_stmt = {"IF", "FOR", "RETURN"} <= exp
     grouped_ops = len(exp & _BINARY_OPS) >= 4
     grouped_expr = "INT" in exp and "NAME" in exp
+    if {"CONST", "TYPE", "NAME"} <= exp:
+        exp -= {"CONST", "TYPE", "NAME"}
+        items.append("a function, const or shader declaration")
     if grouped_stmt:
         exp -= _STMT_START
     if grouped_ops:
@@ -775,8 +793,8 @@ class _Parser:
             self.sink.error("E010", f"expected ';' after expression (found {_found(tok)})",
                             Span(f, el, ec, el, ec + 1))
             return
-        self.sink.error("E010", f"unexpected {_found(tok)}; expected {_describe_expected(expected)}",
-                        _tok_span(tok))
+        self.sink.error("E010", f"unexpected {_found(tok)}; expected "
+                                + _describe_expected(expected), _tok_span(tok))
 
     def _synthetic(self, ty: str, i: int) -> Tok:
         ref = self.toks[i - 1] if i > 0 else self.toks[i]

@@ -19,7 +19,7 @@ PREPROCESSOR_CODES: dict[str, str] = {
     "E002": "unterminated /* comment",
     "E030": "#include file not found",
     "E031": "#include cycle",
-    "E032": "#include nested too deep",
+    "E032": "#include nested too deep, or too many #includes",
     "E033": "malformed #include",
     "E034": "#error directive",
     "E035": "unknown preprocessor directive",
@@ -34,6 +34,7 @@ PREPROCESSOR_CODES: dict[str, str] = {
 }
 
 MAX_INCLUDE_DEPTH = 64
+MAX_INCLUDES = 4096  # files read or re-read in one run (repeated includes can multiply)
 MAX_MACRO_DEPTH = 64
 MAX_IF_DEPTH = 64
 MAX_EXPANSION_CHARS = 4_000_000  # macro-produced text in one run, all lines together
@@ -88,7 +89,8 @@ class Preprocessed:
 
 def show(text: str, limit: int = 24) -> str:
     """``text`` quoted for a message, unprintable and non-ASCII characters as U+XXXX."""
-    out = "".join(c if c.isprintable() and ord(c) < 0x7f else f"U+{ord(c):04X}" for c in text[:limit])
+    out = "".join(c if c.isprintable() and ord(c) < 0x7f else f"U+{ord(c):04X}"
+                  for c in text[:limit])
     return "'" + out + ("..." if len(text) > limit else "") + "'"
 
 
@@ -103,7 +105,8 @@ def segment_origin(segs: tuple[Segment, ...], out_col: int) -> tuple[str, int, i
     return (s.file, s.line, s.col + out_col - s.out_col)
 
 
-def decode_source(data: bytes, name: str, sink: DiagnosticSink, where: Span | None = None) -> str | None:
+def decode_source(data: bytes, name: str, sink: DiagnosticSink,
+                  where: Span | None = None) -> str | None:
     """The text of a source file, or None (after an E001 error) when it is not UTF-8."""
     try:
         text = data.decode("utf-8")
@@ -273,6 +276,7 @@ class Preprocessor:
         self.maps: list[tuple[Segment, ...]] = []
         self.files: list[str] = []
         self.budget = MAX_EXPANSION_CHARS
+        self.includes = 0
         self._budget_reported = False
         self._depth_reported = False
         self._names_re: re.Pattern[str] | None = None
@@ -331,6 +335,11 @@ class Preprocessor:
         if len(self.stack) >= MAX_INCLUDE_DEPTH:
             self.sink.error("E032", f"#include nested more than {MAX_INCLUDE_DEPTH} deep", where)
             return
+        self.includes += 1
+        if self.includes > MAX_INCLUDES:
+            if self.includes == MAX_INCLUDES + 1:
+                self.sink.error("E032", f"more than {MAX_INCLUDES} #includes processed", where)
+            return
         if f is None:
             try:
                 data = path.read_bytes()
@@ -376,8 +385,8 @@ class Preprocessor:
                 self._emit(f.name, i + 1, line)
             i += 1
         for c in reversed(conds):
-            self.sink.error("E040", "unterminated conditional: no #endif before the end of the file",
-                            c.span)
+            self.sink.error("E040", "unterminated conditional: no #endif before the end of "
+                                    "the file", c.span)
         self.stack.pop()
 
     def _emit(self, name: str, lineno: int, line: str) -> None:
@@ -556,7 +565,8 @@ class Preprocessor:
             return
         if name is None:
             if rest.strip():
-                self.sink.error("E035", f"{show(rest.strip(), 20)} is not a preprocessor directive", span)
+                self.sink.error("E035", f"{show(rest.strip(), 20)} is not a preprocessor "
+                                        "directive", span)
         elif name == "include":
             self._include_directive(f, rest, span, text)
         elif name == "define":
@@ -644,7 +654,8 @@ class Preprocessor:
             c.taken = c.active
 
     def _eval_if(self, text: str, span: Span) -> bool:
-        text = _DEFINED.sub(lambda m: "1" if (m.group(1) or m.group(2)) in self.macros else "0", text)
+        text = _DEFINED.sub(lambda m: "1" if (m.group(1) or m.group(2)) in self.macros else "0",
+                            text)
         text = self._expand_text(text, frozenset(), 1, span)
         try:
             return _IfParser(text).evaluate() != 0

@@ -120,7 +120,8 @@ def test_elif_chain_and_nesting():
 
 
 def test_directives_in_skipped_groups_are_ignored():
-    p, sink = pp("#if 0\n#include \"missing.bsl\"\n#error not me\n#bogus\n#if 1\nx\n#endif\n#endif\ny\n")
+    p, sink = pp('#if 0\n#include "missing.bsl"\n#error not me\n#bogus\n#if 1\nx\n#endif\n'
+                 "#endif\ny\n")
     assert not sink.items
     assert words(p) == ["y"]
 
@@ -209,6 +210,17 @@ def test_include_cycle_lists_the_chain(tree: Path):
     assert d.span.file == str(tree / "proj" / "b.bsl") and d.span.line == 2
     assert len(d.notes) == 1 and d.notes[0].span.file.endswith("a.bsl")
     assert words(p) == ["b", "a", "main"]
+
+
+def test_include_explosion_is_bounded(tree: Path):
+    for k in range(30):
+        write(tree / "proj" / f"f{k}.bsl", f'#include "f{k + 1}.bsl"\n#include "f{k + 1}.bsl"\n')
+    write(tree / "proj" / "f30.bsl", "leaf\n")
+    sink = DiagnosticSink()
+    t = time.perf_counter()
+    preprocess('#include "f0.bsl"\n', str(tree / "proj" / "m.bsl"), sink, stdlib_dir=tree / "std")
+    assert time.perf_counter() - t < 10
+    assert codes(sink) == ["E032"] and "#includes" in sink.items[0].message
 
 
 def test_pragma_once_and_include_guards(tree: Path):
