@@ -137,3 +137,19 @@ def test_contribution_culling_stays_within_its_reported_bound() -> None:
     art = beamsl.compile("shader a() { fe = 1; }")
     assert beamsl.render(art, beams, cam, med,
                          options=RenderOptions(cull_tolerance=1.0)).stats["culled"] == 0
+
+
+def test_depth_image_ends_camera_rays() -> None:
+    beams = random_beams(30, 5)
+    med = beamsl.Medium(sigma_s=0.3, sigma_a=0.1)
+    depth = np.full((CAMERA.height, CAMERA.width), 5.0)
+    depth[:, : CAMERA.width // 2] = 4.6  # a wall just behind the origin on the left half
+    cam = beamsl.Camera(position=CAMERA.position, look_at=(0, 0, 0), fov=CAMERA.fov,
+                        width=CAMERA.width, height=CAMERA.height, depth=depth)
+    a = beamsl.render(PHYSICAL, beams, cam, med).image
+    b = beamsl.render(PHYSICAL, beams, cam, med, backend="interp").image
+    free = beamsl.render(PHYSICAL, beams, CAMERA, med).image
+    assert rel_l2(a, b) <= 1e-5
+    left, right = slice(0, CAMERA.width // 2), slice(CAMERA.width // 2, None)
+    assert a[:, left].sum() < 0.9 * free[:, left].sum()  # the wall hides beams behind it
+    assert a[:, right].sum() <= free[:, right].sum() * (1 + 1e-6)
