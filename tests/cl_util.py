@@ -1,7 +1,15 @@
-"""Build small OpenCL test kernels from runtime files at a chosen BSL_LANES, and run them."""
+"""Build small OpenCL test kernels from runtime files at a chosen BSL_LANES, and run them.
+
+Besides hand-written kernels, a *map kernel* loads named inputs, runs a body and stores
+named outputs.  In ``form="v"`` each work-item handles BSL_LANES consecutive elements as
+vfloat/vint (the ``_v`` runtime forms); in ``form="s"`` one element as float/int (the ``_s``
+forms).  The body is a ``string.Template``: ``$sfx`` is ``s`` or ``v``, ``$F``/``$I`` the
+float/int type of that form.
+"""
 from __future__ import annotations
 
 from functools import lru_cache
+from string import Template
 from typing import Sequence
 
 import numpy as np
@@ -73,3 +81,56 @@ def run_kernel(kernel: cl.Kernel, global_size: int | tuple[int, ...], inputs: Se
     for o, buf in zip(outputs, out_bufs):
         cl.enqueue_copy(queue, o, buf)
     queue.finish()
+
+
+def map_kernel(body: str, ins: Sequence[tuple[str, str]], outs: Sequence[str], form: str,
+               params: str = "") -> str:
+    """OpenCL source of kernel ``k``: ``params`` first, then input and output buffers.
+
+    ``ins`` are (``"float"`` or ``"int"``, name); every output is a float.
+    """
+    vec = form == "v"
+    f_t, i_t = ("vfloat", "vint") if vec else ("float", "int")
+    args = [params] if params else []
+    args += [f"__global const {t}* {n}_buf" for t, n in ins]
+    args += [f"__global float* {n}_buf" for n in outs]
+    lines = ["__kernel void k(" + ", ".join(args) + ")", "{"]
+    lines.append("    const size_t base = get_global_id(0)" + (" * BSL_LANES;" if vec else ";"))
+    for t, n in ins:
+        lt = f_t if t == "float" else i_t
+        load = f"BSL_VLOAD({n}_buf + base)" if vec else f"{n}_buf[base]"
+        lines.append(f"    const {lt} {n} = {load};")
+    for n in outs:
+        lines.append(f"    {f_t} {n};")
+    lines.append("    " + Template(body).substitute(sfx=form, F=f_t, I=i_t))
+    for n in outs:
+        store = f"BSL_VSTORE({n}, {n}_buf + base);" if vec else f"{n}_buf[base] = {n};"
+        lines.append("    " + store)
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def run_map(runtime_files: Sequence[str], body: str, inputs: dict[str, np.ndarray],
+            outs: Sequence[str], *, lanes: int, form: str, params: str = "",
+            param_values: Sequence[object] = ()) -> dict[str, np.ndarray]:
+    """Run a map kernel over 1-D inputs (float32 or int32, all one length); float32 outputs.
+
+    Inputs are padded to a whole number of lane groups and outputs trimmed back;
+    ``param_values`` (scalars or buffers from ``to_device``) fill ``params``.
+    """
+    n = len(next(iter(inputs.values())))
+    group = lanes if form == "v" else 1
+    padded = -(-n // group) * group
+    ins: list[tuple[str, str]] = []
+    arrays: list[np.ndarray] = []
+    for name, a in inputs.items():
+        a = np.asarray(a)
+        kind = "int" if a.dtype.kind in "iu" else "float"
+        buf = np.zeros(padded, dtype=np.int32 if kind == "int" else np.float32)
+        buf[:n] = a
+        ins.append((kind, name))
+        arrays.append(buf)
+    kernel = build_kernel(map_kernel(body, ins, outs, form, params), "k", lanes, runtime_files)
+    out_host = [np.empty(padded, dtype=np.float32) for _ in outs]
+    run_kernel(kernel, padded // group, [*param_values, *arrays], out_host)
+    return {name: h[:n] for name, h in zip(outs, out_host)}

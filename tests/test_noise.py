@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from beamsl import noise as nz
-from cl_lib_util import global_buffer, run_map
+from cl_util import run_map, to_device
 
 M32 = 0xFFFFFFFF
 
@@ -220,6 +220,6 @@ def test_library_files_compile_together(lanes: int) -> None:
     x = np.linspace(0.0, 1.0, 64, dtype=np.float32)
     got = run_map(["noise.cl", "texture.cl", "spline.cl"], body, {"x": x}, ["o"], lanes=lanes,
                   form="v", params="__global const float* tex",
-                  param_values=(global_buffer(np.array([0.5, 0.5, 0.5], np.float32)),))
+                  param_values=(to_device(np.array([0.5, 0.5, 0.5], np.float32)),))
     want = 0.5 + (1.0 + x) + nz.noise3(x, x, x)  # grey texel; Catmull-Rom on a line
     assert np.abs(got["o"] - want).max() <= 1e-5

@@ -9,7 +9,7 @@ import pytest
 from beamsl.diagnostics import BeamslError
 from beamsl.paths import RUNTIME_DIR
 from beamsl.spline import BASES, min_knots, spline
-from cl_lib_util import global_buffer, run_map
+from cl_util import run_map, to_device
 
 KNOTS = [0.0, 1.0, 4.0, 2.0, 3.0, 10.0]  # 3 segments; t = 0, 1/3, 2/3, 1 at knots 1..4
 T = [0.0, 1 / 6, 1 / 3, 0.5, 2 / 3, 5 / 6, 1.0]  # segment starts and midpoints
@@ -98,7 +98,7 @@ def test_opencl_matches_numpy(lanes: int, form: str, count: int) -> None:
                   f"g_{o} = bsl_spline_g_$sfx({code}, t, kg, {count});"]
     body = f"const float kn[] = {{{_literal(knots)}}}; " + " ".join(calls)
     outs = [f"{a}_{n.replace('-', '_')}" for n in BASES for a in "pcg"]
-    buf = global_buffer(knots)
+    buf = to_device(knots)
     got = run_map(["spline.cl"], body, {"t": t}, outs, lanes=lanes, form=form,
                   params="__constant const float* kc, __global const float* kg",
                   param_values=(buf, buf))

@@ -13,7 +13,7 @@ from beamsl.diagnostics import BeamslError
 from beamsl.paths import RUNTIME_DIR
 from beamsl.texture import (WRAP_MODES, TextureSet, load_texture, texture_from_array,
                             wrap_code)
-from cl_lib_util import global_buffer, run_map
+from cl_util import run_map, to_device
 
 # Texels 1, 2, 3, 4 (red); green = 10 * red; blue = 5 - red.
 FOUR = texture_from_array(np.array([[v, 10 * v, 5 - v] for v in (1.0, 2.0, 3.0, 4.0)]))
@@ -117,7 +117,7 @@ def test_opencl_matches_numpy(lanes: int, form: str) -> None:
     hand = np.array(list(HAND))
     s = np.concatenate([rng.uniform(-3, 4, 4000), rng.uniform(-1e4, 1e4, 500), hand,
                         [np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0]]).astype(np.float32)
-    buf = global_buffer(ts.texels)
+    buf = to_device(ts.texels)
     params = "__global const float* tex, int off, int wid, int wrap"
     body = "bsl_tex_$sfx(tex, off, wid, wrap, s, &r, &g, &b);"
     for k in range(len(ts)):

@@ -1,0 +1,323 @@
+"""Tree-to-AST callbacks: the LALR parser runs them at each reduction, children in, node out.
+
+Constructs that parse but are not in the language (unbounded loops, assigning to a value,
+shader parameters without defaults) are reported here, to the sink set by ``reporting_to``.
+"""
+from __future__ import annotations
+
+import contextvars
+from contextlib import contextmanager
+from typing import Any, Iterator
+
+from lark import Transformer
+
+from . import ast
+from .diagnostics import DiagnosticSink, Note, Span
+from .lexer import Pos, Tok, tok_span
+from .shader_kinds import SHADER_KINDS
+from .types import TYPE_NAMES
+
+
+def _first(x: Any) -> Pos | None:
+    if isinstance(x, Tok):
+        return x.pos
+    if isinstance(x, ast.Node):
+        s = x.span
+        return (s.file, s.line, s.col, s.end_line, s.end_col)
+    if isinstance(x, list):
+        for y in x:
+            p = _first(y)
+            if p is not None:
+                return p
+    return None
+
+
+def _last(x: Any) -> Pos | None:
+    if isinstance(x, (Tok, ast.Node)):
+        return _first(x)
+    if isinstance(x, list):
+        for y in reversed(x):
+            p = _last(y)
+            if p is not None:
+                return p
+    return None
+
+
+def _span(children: list) -> Span:
+    """The span from the first to the last child (tokens, nodes or lists of them)."""
+    a, b = children[0], children[-1]
+    if a.__class__ is Tok:
+        af, al, ac, ael, aec = a.pos
+    elif isinstance(a, ast.Node):
+        sa = a.span
+        af, al, ac, ael, aec = sa.file, sa.line, sa.col, sa.end_line, sa.end_col
+    else:
+        pa = _first(children)
+        if pa is None:
+            return ast.NO_SPAN
+        af, al, ac, ael, aec = pa
+    if b.__class__ is Tok:
+        bf, _, _, bl, bc = b.pos
+    elif isinstance(b, ast.Node):
+        sb = b.span
+        bf, bl, bc = sb.file, sb.end_line, sb.end_col
+    else:
+        pb = _last(children)
+        assert pb is not None
+        bf, _, _, bl, bc = pb
+    if af == bf and (bl > al or (bl == al and bc > ac)):
+        return Span(af, al, ac, bl, bc)
+    return Span(af, al, ac, ael, aec)
+
+
+def _nodes(children: list) -> list:
+    return [c for c in children if isinstance(c, (ast.Node, list))]
+
+
+def _toks(children: list, *types: str) -> list[Tok]:
+    return [c for c in children if isinstance(c, Tok) and c.type in types]
+
+
+class Decls(list):
+    """The VarDecls of one declaration statement (``float a = 1, b;``)."""
+
+
+class _Ctx:
+    def __init__(self, sink: DiagnosticSink) -> None:
+        self.sink = sink
+        self.no_default: dict[int, Span] = {}  # id(ShaderParam) -> where its name is
+
+
+_CTX: contextvars.ContextVar[_Ctx] = contextvars.ContextVar("beamsl_parse_ctx")
+
+
+def _error(code: str, message: str, span: Span, notes: list[Note] | None = None) -> None:
+    _CTX.get().sink.error(code, message, span, notes)
+
+
+def _as_stmt(x: Any) -> ast.Stmt:
+    if isinstance(x, Decls):
+        return ast.Block(list(x), span=_span(list(x)))
+    return x
+
+
+@contextmanager
+def reporting_to(sink: DiagnosticSink) -> Iterator[None]:
+    """Send the errors the callbacks find to ``sink`` while the block runs."""
+    token = _CTX.set(_Ctx(sink))
+    try:
+        yield
+    finally:
+        _CTX.reset(token)
+
+
+_FOR_FORM = "for (int i = A; i < B; i += C)"
+
+
+class AstBuilder(Transformer):
+    """Callbacks the LALR parser runs at each reduction: children in, AST node out."""
+
+    # ---- expressions
+    def name(self, c: list) -> ast.Expr:
+        return ast.Name(c[0].value, span=tok_span(c[0]))
+
+    def int_lit(self, c: list) -> ast.Expr:
+        return ast.Literal(int(c[0].value), span=tok_span(c[0]))
+
+    def float_lit(self, c: list) -> ast.Expr:
+        return ast.Literal(float(c[0].value.rstrip("fF")), span=tok_span(c[0]))
+
+    def string_lit(self, c: list) -> ast.Expr:
+        return ast.Literal("".join(t.value for t in c), span=_span(c))
+
+    def bool_lit(self, c: list) -> ast.Expr:
+        return ast.Literal(c[0].type == "TRUE", span=tok_span(c[0]))
+
+    def paren(self, c: list) -> ast.Expr:
+        inner = c[1]
+        inner.span = _span(c)
+        return inner
+
+    def call(self, c: list) -> ast.Expr:
+        return ast.Call(c[0].value, list(c[2] or []), span=_span(c))
+
+    def construct(self, c: list) -> ast.Expr:
+        if c[0].value == "void":
+            _error("E019", "'void' is not a value type: there is no void(...) constructor",
+                   tok_span(c[0]))
+            return ast.Literal(0, span=_span(c))
+        return ast.Construct(TYPE_NAMES[c[0].value], list(c[2] or []), span=_span(c))
+
+    def member(self, c: list) -> ast.Expr:
+        return ast.Member(c[0], c[2].value, span=_span(c))
+
+    def index(self, c: list) -> ast.Expr:
+        return ast.Index(c[0], c[2], span=_span(c))
+
+    def unop(self, c: list) -> ast.Expr:
+        return ast.Unary(c[0].value, c[1], span=_span(c))
+
+    def binop(self, c: list) -> ast.Expr:
+        return ast.Binary(c[1].value, c[0], c[2], span=_span(c))
+
+    def ternary(self, c: list) -> ast.Expr:
+        return ast.Ternary(c[0], c[2], c[4], span=_span(c))
+
+    def args(self, c: list) -> list:
+        return _nodes(c)
+
+    # ---- statements
+    def block(self, c: list) -> ast.Stmt:
+        body: list[ast.Stmt] = []
+        for s in c[1:-1]:
+            if isinstance(s, Decls):
+                body.extend(s)
+            else:
+                body.append(s)
+        return ast.Block(body, span=_span(c))
+
+    def declarator(self, c: list) -> ast.VarDecl:
+        return ast.VarDecl("", c[0].value, c[2] if len(c) > 2 else None, span=_span(c))
+
+    def decl(self, c: list) -> Decls:
+        out = Decls(d for d in c[1:] if isinstance(d, ast.VarDecl))
+        for d in out:
+            d.type_name = c[0].value
+        out[0].span = _span([c[0], out[0]])
+        return out
+
+    def decl_stmt(self, c: list) -> Decls:
+        return c[0]
+
+    def assign(self, c: list) -> ast.Stmt:
+        target, op, value = c
+        if not isinstance(target, (ast.Name, ast.Member, ast.Index)):
+            _error("E016", "cannot assign to this expression: the target must be a variable, "
+                           "a component (c.r) or an element (c[1])", target.span)
+            return ast.Block([], span=_span(c))
+        return ast.Assign(target, op.value, value, span=_span(c))
+
+    def incdec(self, c: list) -> ast.Stmt:
+        op, target = (c[1], c[0]) if isinstance(c[1], Tok) else (c[0], c[1])
+        span = _span(c)
+        if not isinstance(target, (ast.Name, ast.Member, ast.Index)):
+            _error("E016", f"cannot apply '{op.value}' to this expression: the target must be a "
+                           "variable, a component (c.r) or an element (c[1])", target.span)
+            return ast.Block([], span=span)
+        return ast.Assign(target, "+=" if op.type == "INC" else "-=",
+                          ast.Literal(1, span=tok_span(op)), span=span)
+
+    def step_stmt(self, c: list) -> ast.Stmt:
+        return c[0]
+
+    def expr_stmt(self, c: list) -> ast.Stmt:
+        return ast.ExprStmt(c[0], span=_span(c))
+
+    def return_stmt(self, c: list) -> ast.Stmt:
+        return ast.Return(c[1], span=_span(c))
+
+    def empty_stmt(self, c: list) -> ast.Stmt:
+        return ast.Block([], span=_span(c))
+
+    def if_stmt(self, c: list) -> ast.Stmt:
+        other = _as_stmt(c[6]) if len(c) > 5 else None
+        return ast.If(c[2], _as_stmt(c[4]), other, span=_span(c))
+
+    def for_stmt(self, c: list) -> ast.Stmt:
+        init, cond, step, body = c[2], c[4], c[6], _as_stmt(c[8])
+        span = _span(c)
+        problem = None
+        if not isinstance(init, Decls):
+            problem = "the loop must declare its counter"
+        elif len(init) != 1:
+            problem = "the loop must declare exactly one counter"
+        elif init[0].type_name != "int":
+            problem = f"the loop counter must be an int, not {init[0].type_name}"
+        elif init[0].init is None:
+            problem = "the loop counter needs a start value"
+        elif cond is None:
+            problem = "the loop needs a condition"
+        elif step is None:
+            problem = "the loop needs a step"
+        if problem is not None:
+            _error("E015", f"malformed for loop: {problem}; write {_FOR_FORM}", tok_span(c[0]))
+            return ast.Block([], span=span)
+        if not isinstance(step, ast.Assign):
+            return ast.Block([], span=span)  # the step's own error was reported
+        return ast.For(init[0], cond, step, body, span=span)
+
+    def _unbounded(self, c: list) -> ast.Stmt:
+        _error("E014", f"unbounded loops are not allowed: use {_FOR_FORM} with constant bounds",
+               tok_span(c[0]))
+        return ast.Block([], span=_span(c))
+
+    while_stmt = _unbounded
+    do_stmt = _unbounded
+
+    def jump_stmt(self, c: list) -> ast.Stmt:
+        _error("E014", f"'{c[0].value}' is not allowed: loops always run their whole constant "
+                       f"trip count ({_FOR_FORM}); use if inside the body", tok_span(c[0]))
+        return ast.Block([], span=_span(c))
+
+    # ---- declarations
+    def fparam(self, c: list) -> ast.FuncParam:
+        ty, nm = _toks(c, "TYPE")[0], _toks(c, "NAME")[0]
+        return ast.FuncParam(ty.value, nm.value, is_output=bool(_toks(c, "OUTPUT")), span=_span(c))
+
+    def function(self, c: list) -> ast.FunctionDecl:
+        params = [p for p in c if isinstance(p, ast.FuncParam)]
+        return ast.FunctionDecl(c[0].value, c[1].value, params, c[-1], span=_span(c))
+
+    def meta_value(self, c: list) -> ast.Metadata:
+        return ast.Metadata(c[0].value, c[1].value, c[3], span=_span(c))
+
+    def meta_flag(self, c: list) -> ast.Metadata:
+        span = tok_span(c[0])
+        return ast.Metadata("bool", c[0].value, ast.Literal(True, span=span), True, span=span)
+
+    def metadata(self, c: list) -> list:
+        return [m for m in c if isinstance(m, ast.Metadata)]
+
+    def sparam(self, c: list) -> ast.ShaderParam:
+        ty, nm = _toks(c, "TYPE")[0], _toks(c, "NAME")[0]
+        default = next((x for x in c if isinstance(x, ast.Expr)), None)
+        meta = next((x for x in c if isinstance(x, list)), [])
+        span = _span(c)
+        missing = default is None
+        if default is None:
+            default = ast.Literal(0, span=tok_span(nm))
+        param = ast.ShaderParam(ty.value, nm.value, default, meta,
+                                is_attribute=bool(_toks(c, "ATTRIBUTE")), span=span)
+        if missing:  # reported with the shader, which may turn out not to be one
+            _CTX.get().no_default[id(param)] = tok_span(nm)
+        return param
+
+    def shader(self, c: list) -> ast.ShaderDecl:
+        kind = c[0].value
+        params = [p for p in c if isinstance(p, ast.ShaderParam)]
+        no_default = _CTX.get().no_default
+        if kind not in SHADER_KINDS:
+            known = ", ".join(sorted(SHADER_KINDS))
+            _error("E018", f"'{kind}' is neither a type nor a shader kind (shader kinds: {known})",
+                   tok_span(c[0]))
+        else:
+            for p in params:
+                if id(p) in no_default:
+                    _error("E017", f"shader parameter '{p.name}' needs a default value "
+                                   f"({p.type_name} {p.name} = ...)", no_default[id(p)])
+        return ast.ShaderDecl(kind, c[1].value, params, c[-1], span=_span(c))
+
+    def const_decl(self, c: list) -> ast.ConstDecl:
+        return ast.ConstDecl(c[1].value, c[2].value, c[4], span=_span(c))
+
+    def global_var(self, c: list) -> ast.ConstDecl | None:
+        _error("E020", f"top-level variables must be constants: write 'const {c[0].value} "
+                       f"{c[1].value} = ...;'", _span(c[:2]))
+        if len(c) > 3:
+            return ast.ConstDecl(c[0].value, c[1].value, c[3], span=_span(c))
+        return None
+
+    def start(self, c: list) -> list:
+        return [x for x in c if x is not None]
+
+
