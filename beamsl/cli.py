@@ -63,6 +63,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--device", metavar="P[:D]|NAME",
                    help="OpenCL device (default: $BEAMSL_DEVICE or the first)")
     p.add_argument("--lanes", type=int, choices=[1, 4, 8, 16])
+    p.add_argument("--time", type=float, help="scene time in seconds (the 'time' global)")
+    p.add_argument("--frame", type=float, help="frame number (the 'frame' global)")
     p.add_argument("--no-binning", action="store_true", help="test every beam at every pixel")
     p.add_argument("-O0", dest="opt0", action="store_true", help="no specialisation")
     p.add_argument("--cull", type=float, metavar="TOL",
@@ -213,7 +215,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             raise BeamslError(f"--size needs WxH with positive integers, got '{args.size}'") \
                 from None
         ov["size"] = (w, h)
-    for k, v in (("lanes", args.lanes), ("cull_tolerance", args.cull)):
+    for k, v in (("lanes", args.lanes), ("cull_tolerance", args.cull), ("time", args.time),
+                 ("frame", args.frame)):
         if v is not None:
             ov["render"][k] = v
     if args.no_binning:

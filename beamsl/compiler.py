@@ -100,6 +100,17 @@ class Shader:
             "files": list(self.program.files),
         }
 
+    def opencl_source(self, params: Mapping[str, Any] | None = None, medium: Any = None,
+                      options: Any = None) -> str:
+        """The OpenCL C kernel for these parameter values and medium (specialised unless
+        ``options.specialise`` is off)."""
+        from .medium import Medium
+        from .render import RenderOptions, resolve_params, specialisation
+        options = options or RenderOptions()
+        spec = specialisation(self, resolve_params(self, params), medium or Medium(), options)
+        return self.kernel(spec, lanes=options.lanes, tile=options.tile,
+                           all_pairs=not options.binning).source
+
     def optimised_body(self, spec: Specialisation | None,
                        passes: tuple[str, ...] = PASSES) -> A.Block:
         return optimise(self.program, spec, passes)

@@ -123,3 +123,21 @@ def test_help_and_usage() -> None:
     r = run(["render", "--help"])
     assert r.returncode == 0 and "--param" in r.stdout
     assert run([]).returncode == 2
+
+
+def test_time_flag_animates_a_shader(tmp_path: Path, scene_dir: Path) -> None:
+    (scene_dir / "anim.bsl").write_text("shader anim() { fb *= 1 + sin(time); }\n")
+    outs = []
+    for t in ("0", "1.5707963"):
+        out = scene_dir / f"t{t[:1]}.exr"
+        assert main(["render", str(scene_dir / "scene.json"), "--shader", str(scene_dir / "anim.bsl"),
+                     "--time", t, "-o", str(out), "--quiet", "--float"]) == 0
+        outs.append(read_image(out))
+    assert np.allclose(outs[1], 2 * outs[0], rtol=1e-4, atol=1e-7)
+
+
+def test_python_api_gives_the_opencl_source() -> None:
+    import beamsl
+    sh = beamsl.compile("shader s(float k = 2 [[ interactive ]], float j = 3) { fb = k * j; }")
+    src = sh.opencl_source({"j": 5.0})
+    assert "p_k" in src and "p_j" not in src and "5.0f" in src
