@@ -6,7 +6,7 @@
 shader figure5(
     float rings = 5 [[ string help = "rings across the beam", float min = 0, float max = 20 ]],
     float noise_scale = 2 [[ string help = "noise frequency along the beam", float min = 0 ]],
-    float gain = 1 [[ string help = "overall gain", interactive ]],
+    float gain = 6 [[ string help = "overall gain", interactive ]],
 )
 {
     ft = gain * power / radius * sin(rings * PI * u / radius)^2;
