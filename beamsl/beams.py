@@ -18,6 +18,9 @@ from .diagnostics import BeamslError
 FORMAT = "beamsl-beams-1"
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _INT32 = np.iinfo(np.int32)
+# The device renders in float32: beam data outside its normal range becomes inf or 0 there.
+_F32_MAX = float(np.finfo(np.float32).max)
+_F32_TINY = float(np.finfo(np.float32).tiny)
 
 
 def _floats(value: Any, key: str) -> np.ndarray:
@@ -53,6 +56,31 @@ def _check_finite(arr: np.ndarray, key: str, what: str) -> None:
         i = _first_bad(bad)
         value = arr[i][~np.isfinite(arr[i])].ravel()[0] if arr.ndim > 1 else arr[i]
         raise BeamslError(f"{what} {i}: '{key}' is not finite ({value})")
+
+
+def _check_float32(arr: np.ndarray, key: str, what: str) -> None:
+    bad = np.abs(arr) > _F32_MAX
+    if bad.any():
+        i = _first_bad(bad)
+        value = np.ravel(arr[i])[np.ravel(bad[i])][0]
+        raise BeamslError(f"{what} {i}: '{key}' is outside the float32 range of the renderer "
+                          f"({value}; |x| must be <= {_F32_MAX:.7g})")
+
+
+def _check_radius_float32(arr: np.ndarray, key: str, what: str) -> None:
+    bad = arr < _F32_TINY
+    if bad.any():
+        i = _first_bad(bad)
+        raise BeamslError(f"{what} {i}: '{key}' is below the float32 normal range of the "
+                          f"renderer ({arr[i]}; it must be >= {_F32_TINY:.7g})")
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` scaled to unit length; pre-scaling by the largest component keeps
+    directions like (1e200, 1e200, 0) or (1e-200, 0, 0) from overflowing or underflowing."""
+    scale = np.max(np.abs(v), axis=1, keepdims=True) if v.size else np.ones((len(v), 1))
+    v = v / np.where(scale > 0.0, scale, 1.0)
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
 def _check_min(arr: np.ndarray, key: str, what: str, strict: bool) -> None:
@@ -162,6 +190,17 @@ class CurvedBeams:
                 need = "> 0" if strict else ">= 0"
                 raise BeamslError(f"curve {cid[j]} vertex {j}: '{key}' must be {need} "
                                   f"({np.min(arr[j])})")
+        for arr, key in ((self.vertices, "curve_vertices"), (self.radius, "curve_radius"),
+                         (self.power, "curve_power")):
+            bad = np.abs(arr) > _F32_MAX
+            if key == "curve_radius":
+                bad = bad | (arr < _F32_TINY)
+            if bad.any():
+                j = _first_bad(bad)
+                raise BeamslError(f"curve {cid[j]} vertex {j}: '{key}' is outside the float32 "
+                                  f"range of the renderer ({np.ravel(arr[j])[np.ravel(bad[j])][0]})")
+        for name, arr in self.attributes.items():
+            _check_float32(arr, "curve_attr_" + name, "curve")
 
     def path_length(self) -> np.ndarray:
         """(Nc,) arc length of each curve."""
@@ -257,7 +296,7 @@ class Beams:
         if self.curves is not None and self.curves.beam_id is None:
             self.curves = replace(self.curves, beam_id=n + np.arange(len(self.curves)))
         self.validate()
-        self.direction = self.direction / np.linalg.norm(self.direction, axis=1, keepdims=True)
+        self.direction = _unit_rows(self.direction)
 
     @property
     def n_straight(self) -> int:
@@ -278,14 +317,18 @@ class Beams:
         try:
             for key in ("start", "direction", "length", "radius", "power"):
                 _check_finite(getattr(self, key), key, "beam")
-            zero = ~(np.linalg.norm(self.direction, axis=1) > 0.0)
+            zero = ~(np.max(np.abs(self.direction), axis=1, initial=0.0) > 0.0)
             if zero.any():
                 raise BeamslError(f"beam {int(np.flatnonzero(zero)[0])}: 'direction' has zero length")
             _check_min(self.length, "length", "beam", strict=False)
             _check_min(self.radius, "radius", "beam", strict=True)
             _check_min(self.power, "power", "beam", strict=False)
+            for key in ("start", "length", "radius", "power"):
+                _check_float32(getattr(self, key), key, "beam")
+            _check_radius_float32(self.radius, "radius", "beam")
             for name, arr in self.attributes.items():
                 _check_finite(arr, "attr_" + name, "beam")
+                _check_float32(arr, "attr_" + name, "beam")
             if self.curves is not None:
                 self.curves.validate()
                 if self.n_straight and len(self.curves):

@@ -10,6 +10,7 @@ import numpy as np
 from .diagnostics import BeamslError
 
 _WHERE = "camera"
+_F32_MAX = float(np.finfo(np.float32).max)
 
 
 def _vec3(value: Any, name: str) -> np.ndarray:
@@ -64,6 +65,9 @@ class Camera:
         if self.matrix is not None:
             self._from_matrix()
         self.position = _vec3(self.position, "position")
+        if np.any(np.abs(self.position) > _F32_MAX):
+            raise BeamslError(f"'position' is outside the float32 range of the renderer "
+                              f"({self.position.tolist()})", _WHERE)
         self.look_at = _vec3(self.look_at, "look_at")
         self.up = _vec3(self.up, "up")
         try:

@@ -235,14 +235,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     img = res.image
     if args.debugnan:
         import numpy as np
-        bad = ~np.isfinite(img)
-        if bad.any():
-            y, x, _ = (int(v) for v in np.argwhere(bad)[0])
-            seg = res.stats.get("nan_segment")
-            where = f" from segment {seg}" if seg is not None else ""
-            px = res.stats.get("nan_pixel", (x, y))
-            print(f"{args.scene}: error: NaN/Inf at pixel {px}{where} "
-                  f"(shader '{scene.shader.name}')", file=sys.stderr)
+        if not np.all(np.isfinite(img)):
+            print(f"{args.scene}: error: {_explain_nan(scene, res, args)}", file=sys.stderr)
             return 1
     meta = {"shader": scene.shader.name, "shader_file": scene.shader.program.main_file,
             "params": json.dumps({k: _jsonable(v) for k, v in scene.params.items()}),
@@ -256,6 +250,21 @@ def cmd_render(args: argparse.Namespace) -> int:
         print(f"wrote {output} ({img.shape[1]}x{img.shape[0]}, {len(scene.beams)} beams, "
               f"{time.perf_counter() - t0:.2f}s)", file=sys.stderr)
     return 0
+
+
+def _explain_nan(scene: Any, res: Any, args: argparse.Namespace) -> str:
+    """The --debugnan message: pixel, beam and first shader line (beamsl.debugnan)."""
+    import numpy as np
+    if args.backend == "opencl" and "nan_pixel" in res.stats:
+        from .debugnan import explain_nan
+        from .render import RenderOptions
+        opts = RenderOptions(**{**vars(scene.options), "device": args.device})
+        rep = explain_nan(scene.shader, scene.beams, scene.camera, scene.medium,
+                          scene.params, scene.textures, opts, result=res)
+        if rep is not None:
+            return f"{rep} (shader '{scene.shader.name}')"
+    y, x, _ = (int(v) for v in np.argwhere(~np.isfinite(res.image))[0])
+    return f"NaN/Inf at pixel {(x, y)} (shader '{scene.shader.name}')"
 
 
 def _jsonable(v: Any) -> Any:

@@ -57,7 +57,8 @@ def beam_samples(a: np.ndarray, tmax: np.ndarray, w: np.ndarray, d: np.ndarray,
         inv_c = 1.0 / np.where(has_a, cos_ad, 1.0)
         ta = dw * inv_c
         tb = (length + dw) * inv_c
-        inside = (-dw >= 0.0) & (-dw <= length)
+        # a zero-length segment has no extent, even for a ray lying in its end plane
+        inside = (-dw >= 0.0) & (-dw <= length) & (length > 0.0)
         a0 = np.where(has_a, np.minimum(ta, tb), np.where(inside, -np.inf, np.inf))
         a1 = np.where(has_a, np.maximum(ta, tb), np.where(inside, np.inf, -np.inf))
 
@@ -65,10 +66,14 @@ def beam_samples(a: np.ndarray, tmax: np.ndarray, w: np.ndarray, d: np.ndarray,
         t1 = np.minimum(np.minimum(k1, a1), tmax)
         valid = (t1 > t0) & np.isfinite(t0) & np.isfinite(t1)
         kernel_inside = valid & (t0 == k0) & (t1 == k1)
+        # both ends on the end planes: the chord is L / |cos| (t1 - t0 would cancel digits
+        # for a beam much shorter than its distance from the eye)
+        extent_only = valid & has_a & (t0 == a0) & (t1 == a1)
         t0 = np.where(valid, t0, 0.0)
         t1 = np.where(valid, t1, 0.0)
         tc = np.where(kernel_inside, tstar, 0.5 * (t0 + t1))
-        inv_sin = np.where(kernel_inside, inv_s, (t1 - t0) / (2.0 * radius))
+        chord = np.where(extent_only, length * np.abs(inv_c), t1 - t0)
+        inv_sin = np.where(kernel_inside, inv_s, chord / (2.0 * radius))
 
         px, py, pz = tc * ax, tc * ay, tc * az
         s = tc * cos_ad - dw

@@ -20,6 +20,9 @@ def _rgb(value: object, name: str, where: str | None = None, positive: bool = Fa
         raise BeamslError(f"'{name}' must be a number or 3 numbers, got {a.size}", where)
     if not np.all(np.isfinite(a)):
         raise BeamslError(f"'{name}' is not finite ({a.tolist()})", where)
+    if np.any(np.abs(a) > np.finfo(np.float32).max):
+        raise BeamslError(f"'{name}' is outside the float32 range of the renderer "
+                          f"({a.tolist()})", where)
     if np.any(a < 0) or (positive and np.any(a <= 0)):
         raise BeamslError(f"'{name}' must be {'positive' if positive else '>= 0'}, got "
                           f"{a.tolist()}", where)

@@ -22,6 +22,9 @@ from .texture import Texture, TextureSet, load_texture
 from .types import Type
 
 
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
 @dataclass
 class RenderOptions:
     """How to render.  ``specialise``/``binning`` off give the unoptimised baseline."""
@@ -48,6 +51,11 @@ class RenderOptions:
             raise BeamslError(f"cull_tolerance must be >= 0, got {self.cull_tolerance}")
         if self.tile < self.lanes or self.tile % self.lanes:
             raise BeamslError(f"tile ({self.tile}) must be a multiple of lanes ({self.lanes})")
+        for name in ("time", "frame"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float, np.integer, np.floating))
+                    and abs(float(value)) <= _F32_MAX):
+                raise BeamslError(f"'{name}' must be a finite number, got {value!r}")
 
 
 @dataclass
@@ -121,6 +129,9 @@ def coerce_param(v: Any, t: Type, name: str) -> Any:
         raise BeamslError(f"parameter '{name}' ({t}) got {v!r}, not a number") from None
     if not np.all(np.isfinite(a)):
         raise BeamslError(f"parameter '{name}' is not finite ({v!r})")
+    if np.any(np.abs(a) > _F32_MAX):
+        raise BeamslError(f"parameter '{name}' is outside the float32 range of the renderer "
+                          f"({v!r})")
     if t.is_triple:
         if a.size == 1:
             a = np.repeat(a, 3)
@@ -132,6 +143,8 @@ def coerce_param(v: Any, t: Type, name: str) -> Any:
     if t == Type.INT:
         if a[0] != np.floor(a[0]):
             raise BeamslError(f"parameter '{name}' is an int, got {a[0]}")
+        if not -2.0 ** 31 <= a[0] < 2.0 ** 31:
+            raise BeamslError(f"parameter '{name}' is outside the int32 range, got {a[0]:.0f}")
         return np.int64(a[0])
     if t == Type.BOOL:
         return np.bool_(a[0] != 0)
@@ -181,6 +194,9 @@ def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None =
     float32 image (linear radiance) and statistics."""
     options = options or RenderOptions()
     medium = medium or Medium()
+    # arrays may have been changed in place since construction: check them again
+    beams.validate()
+    camera.validate()
     values = resolve_params(shader, params)
     tex = resolve_textures(shader, textures, values)
     if backend == "interp":

@@ -41,7 +41,8 @@ BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx, float dy, float
     b.mz = wx * dy - wy * dx;
     b.dw = dx * wx + dy * wy + dz * wz;
     b.inv2r = 0.5f / radius;
-    int inside = (-b.dw >= 0.0f) && (-b.dw <= len);
+    /* a zero-length segment has no extent, even for a ray lying in its end plane */
+    int inside = (-b.dw >= 0.0f) && (-b.dw <= len) && (len > 0.0f);
     b.perp0 = inside ? -BSL_T_BIG : BSL_T_BIG;
     b.perp1 = inside ? BSL_T_BIG : -BSL_T_BIG;
     return b;
@@ -79,6 +80,9 @@ BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
     vfloat t1 = fmin(fmin(k1, a1), tmax);
     vint valid = (t1 > t0) & (t1 < BSL_T_BIG);
     vint kin = (t0 == k0) & (t1 == k1);
+    /* both ends on the end planes: the chord is L / |cos| (t1 - t0 would cancel digits
+     * for a beam much shorter than its distance from the eye) */
+    vint ext = (t0 == a0) & (t1 == a1) & has_a;
     t0 = select(VF(0.0f), t0, valid);
     t1 = select(VF(0.0f), t1, valid);
     vfloat tc = select(0.5f * (t0 + t1), tstar, kin);
@@ -95,7 +99,8 @@ BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
     s.z = tc;
     s.cos_theta = -cos_ad;
     s.sin_theta = sin_t;
-    s.inv_sin_theta = select((t1 - t0) * b.inv2r, inv_s, kin);
+    vfloat chord = select(t1 - t0, b.len * fabs(inv_c), ext);
+    s.inv_sin_theta = select(chord * b.inv2r, inv_s, kin);
     s.theta = atan2(sin_t, -cos_ad);
     s.hit = valid & (s.u < b.radius);
     return s;
