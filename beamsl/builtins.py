@@ -84,7 +84,7 @@ _gen1("log2", sem.log2_, "bsl_log2", "base-2 log of max(x, FLT_MIN)")
 _gen1("log10", sem.log10_, "bsl_log10", "base-10 log of max(x, FLT_MIN)")
 _gen1("sqrt", sem.sqrt_, "bsl_sqrt", "square root; 0 for x < 0")
 _gen1("inversesqrt", sem.inversesqrt_, "bsl_inversesqrt", "1/sqrt(x); 0 for x <= 0")
-_gen1("abs", np.abs, "fabs", "absolute value", int_too=np.abs, int_cl="abs")
+_gen1("abs", np.abs, "fabs", "absolute value", int_too=sem.iabs, int_cl="abs")
 _gen1("floor", np.floor, "floor", "round down")
 _gen1("ceil", np.ceil, "ceil", "round up")
 _gen1("round", sem.round_, "round", "round half away from zero")
@@ -98,8 +98,8 @@ _gen2("pow", sem.pow_, "bsl_pow", "x^y with defined edges: pow(0,0)=1, pow(neg, 
 _gen2("atan2", sem.atan2_, "atan2", "arc tangent of y/x in (-pi, pi]; atan2(0,0)=0")
 _gen2("fmod", sem.fmod_, "bsl_fmod", "C remainder (sign of x); 0 when y == 0")
 _gen2("mod", sem.mod_, "bsl_mod", "x - y*floor(x/y); 0 when y == 0")
-_gen2("min", np.minimum, "fmin", "smaller of two")
-_gen2("max", np.maximum, "fmax", "larger of two")
+_gen2("min", sem.min_, "fmin", "smaller of two (a NaN operand is ignored)")
+_gen2("max", sem.max_, "fmax", "larger of two (a NaN operand is ignored)")
 _gen2("step", sem.step_, "step", "0 if x < edge else 1 (arguments: edge, x)")
 _add("min", I, (I, I), np.minimum, "min", componentwise=True, help="smaller of two")
 _add("max", I, (I, I), np.maximum, "max", componentwise=True, help="larger of two")
@@ -130,17 +130,27 @@ _add("isnan", B, (F,), sem.isnan_, "isnan", help="true for NaN")
 _add("isinf", B, (F,), sem.isinf_, "isinf", help="true for +-infinity")
 _add("isfinite", B, (F,), sem.isfinite_, "isfinite", help="neither NaN nor infinite")
 
+
+def _of_triple(fn: Callable) -> Callable:
+    """A NumPy function of (x, y, z) applied to one (3, ...) vector value."""
+    def call(p):
+        p = np.asarray(p, dtype=np.float64)
+        return fn(p[0], p[1], p[2])
+    call.__name__ = fn.__name__
+    return call
+
+
 _add("noise", F, (F,), _noise.noise1, "bsl_noise1", runtime="noise.cl",
      help="gradient noise in [0, 1] (0.5 at integers)")
-_add("noise", F, (V,), _noise.noise3, "bsl_noise3", runtime="noise.cl",
+_add("noise", F, (V,), _of_triple(_noise.noise3), "bsl_noise3", runtime="noise.cl",
      help="3D gradient noise in [0, 1]")
 _add("snoise", F, (F,), _noise.snoise1, "bsl_snoise1", runtime="noise.cl",
      help="signed gradient noise in [-1, 1]")
-_add("snoise", F, (V,), _noise.snoise3, "bsl_snoise3", runtime="noise.cl",
+_add("snoise", F, (V,), _of_triple(_noise.snoise3), "bsl_snoise3", runtime="noise.cl",
      help="signed 3D gradient noise in [-1, 1]")
 _add("cellnoise", F, (F,), _noise.cellnoise1, "bsl_cellnoise1", runtime="noise.cl",
      help="value in [0, 1) constant on unit cells")
-_add("cellnoise", F, (V,), _noise.cellnoise3, "bsl_cellnoise3", runtime="noise.cl",
+_add("cellnoise", F, (V,), _of_triple(_noise.cellnoise3), "bsl_cellnoise3", runtime="noise.cl",
      help="value in [0, 1) constant on unit cells")
 _add("hash", F, (I,), _noise.hash1, "bsl_hash1", runtime="noise.cl",
      help="random number in [0, 1) from an int (e.g. beamID)")

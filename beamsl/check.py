@@ -17,6 +17,7 @@ from .shader_kinds import BUILTIN_CONSTANTS, SHADER_KINDS, ShaderKind
 from .types import COMPONENTS, TYPE_NAMES, Rate, Type, arithmetic_result, can_promote
 
 MAX_TRIP_COUNT = 65536  # per loop, and for the product of nested loops
+MAX_CALL_DEPTH = 32  # functions calling functions; inlining and the interpreter recurse
 
 CHECK_CODES: dict[str, str] = {
     "E100": "unknown name",
@@ -46,6 +47,8 @@ CHECK_CODES: dict[str, str] = {
     "E125": "void value used",
     "E126": "component index out of range or not constant",
     "E127": "call with output arguments inside ?:, && or ||",
+    "E128": "function calls nest too deeply",
+    "E129": "one variable passed to two output arguments",
     "W001": "unused local variable",
     "W002": "unused shader parameter",
     "W004": "declaration shadows a global or parameter",
@@ -79,6 +82,10 @@ class FuncCtx:
     decl: A.FunctionDecl | None  # None: the shader body
     loop_vars: list[A.Symbol] = field(default_factory=list)
     calls: set[str] = field(default_factory=set)
+    # what this body uses; a program's totals count only the functions it calls
+    globals: set[str] = field(default_factory=set)
+    builtins: set[str] = field(default_factory=set)
+    textures: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -107,9 +114,7 @@ class Checker:
         self.ctx = FuncCtx(None)
         self.kind: ShaderKind = SHADER_KINDS["shader"]
         self.used_symbols: set[int] = set()
-        self.textures: list[str] = []
-        self.builtins_used: set[str] = set()
-        self.globals_used: set[str] = set()
+        self.bodies: dict[str, FuncCtx] = {"<params>": self.ctx}
         self.call_graph: dict[str, set[str]] = {}
         self.cond_depth = 0  # inside ?:, && or ||
         self.shader: A.ShaderDecl | None = None
@@ -143,10 +148,13 @@ class Checker:
         self._check_recursion()
         self._shader_body(self.shader, shader_scope)
         self._mark_used_functions()
+        used = [self.bodies[n] for n in ("<params>", "<shader>", *(
+            f.name for f in self.program.functions if f.used)) if n in self.bodies]
         return CheckResult(
-            kind=kind, textures=self.textures, builtins_used=sorted(self.builtins_used),
+            kind=kind, textures=list(dict.fromkeys(t for c in used for t in c.textures)),
+            builtins_used=sorted(set().union(*(c.builtins for c in used))),
             functions_used=[f.name for f in self.program.functions if f.used],
-            globals_used=sorted(self.globals_used),
+            globals_used=sorted(set().union(*(c.globals for c in used))),
             writes_radiance="radiance" in self.shader.outputs_written)
 
     # ------------------------------------------------------------ declarations
@@ -181,6 +189,12 @@ class Checker:
 
     def _declare_function(self, fn: A.FunctionDecl) -> None:
         fn.ret_type = self._resolve_type(fn.ret_type_name, fn.span, allow_void=True)
+        # parameters first: a function rejected below still has its body checked
+        for p in fn.params:
+            t = self._resolve_type(p.type_name, p.span)
+            p.symbol = A.Symbol(p.name, t or Type.FLOAT, "local", Rate.SAMPLE, p.span, p)
+            if p.is_output:
+                p.symbol.kind = "outparam"
         if bi.lookup(fn.name):
             self.sink.error("E109", f"function '{fn.name}' redefines a builtin", fn.span)
             return
@@ -192,11 +206,6 @@ class Checker:
             self.sink.error("E109", f"'{fn.name}' is already a constant", fn.span)
             return
         self.functions[fn.name] = fn
-        for p in fn.params:
-            t = self._resolve_type(p.type_name, p.span)
-            p.symbol = A.Symbol(p.name, t or Type.FLOAT, "local", Rate.SAMPLE, p.span, p)
-            if p.is_output:
-                p.symbol.kind = "outparam"
 
     def _resolve_type(self, name: str, span: Span, allow_void: bool = False) -> Type | None:
         t = _type_of(name)
@@ -220,10 +229,10 @@ class Checker:
                                 "vector", p.span)
             self._expr(p.default)
             self._coerce(p.default, t, f"default of '{p.name}'")
-            if p.default.rate > Rate.SCENE:
+            if p.default.rate > Rate.SCENE and not p.is_attribute:
                 self.sink.error("E119", f"the default of '{p.name}' may use only constants and "
                                 "earlier parameters", p.default.span)
-            if p.is_attribute and p.default.rate > Rate.CONSTANT:
+            elif p.is_attribute and p.default.rate > Rate.CONSTANT:
                 self.sink.error("E119", f"the default of attribute '{p.name}' must be a "
                                 "constant", p.default.span)
             self._metadata(p, t)
@@ -263,17 +272,21 @@ class Checker:
                 self._declare(p.symbol)
                 self.used_symbols.add(id(p.symbol))
         self._block(fn.body, new_scope=False)
+        self._unused_locals(self.scope)
         if fn.ret_type not in (None, Type.VOID) and not _always_returns(fn.body):
             self.sink.error("E116", f"function '{fn.name}' can finish without returning a "
                             f"{fn.ret_type}", fn.span)
         self.call_graph[fn.name] = set(self.ctx.calls)
+        self.bodies.setdefault(fn.name, self.ctx)
         self.scope = self.root
 
     def _shader_body(self, sh: A.ShaderDecl, scope: Scope) -> None:
         self.scope = Scope(parent=scope)
         self.ctx = FuncCtx(None)
         self._block(sh.body, new_scope=False)
+        self._unused_locals(self.scope)
         self.call_graph["<shader>"] = set(self.ctx.calls)
+        self.bodies["<shader>"] = self.ctx
         for p in sh.params:
             if p.symbol is not None and id(p.symbol) not in self.used_symbols:
                 self.sink.warning("W002", f"shader parameter '{p.name}' is never used", p.span)
@@ -386,9 +399,11 @@ class Checker:
         t = self._lvalue(st.target)
         if t is None:
             return
+        if st.value.type is None:  # the value's error is already reported
+            return
         if st.op != "=":
             op = st.op[0]
-            res = arithmetic_result(t, st.value.type) if st.value.type else None
+            res = arithmetic_result(t, st.value.type)
             if res is None or res != t:
                 self.sink.error("E105", f"cannot apply '{st.op}' to {t} and {st.value.type}",
                                 st.span)
@@ -471,13 +486,14 @@ class Checker:
             self.sink.error("E112", "the loop step must be 'i += C', 'i -= C', 'i++' or 'i--'",
                             step.span)
             return None
-        try:
-            start = int(fold(st.init.init))
-            stop = int(fold(c.right))
-            inc = int(fold(step.value))
-        except (FoldError, TypeError, ValueError):
-            self.sink.error("E112", msg, st.span)
-            return None
+        bounds: list[int] = []
+        for part in (st.init.init, c.right, step.value):
+            try:
+                bounds.append(int(fold(part)))
+            except (FoldError, TypeError, ValueError):
+                self.sink.error("E112", msg, part.span)  # point at the bound that varies
+                return None
+        start, stop, inc = bounds
         if step.op == "-=":
             inc = -inc
         if inc == 0:
@@ -548,6 +564,13 @@ class Checker:
             notes = [Note(f"did you mean '{close[0]}'?")] if close else []
             if e.id in self.functions or bi.lookup(e.id):
                 notes = [Note(f"'{e.id}' is a function: call it as {e.id}(...)")]
+            elif self.ctx.decl is not None and self.kind.output_named(e.id) is not None:
+                notes = [Note("outputs exist only in the shader body: return the value, or "
+                              "pass the output as an 'output' argument")]
+            elif self.ctx.decl is not None and self.shader is not None and any(
+                    p.name == e.id for p in self.shader.params):
+                notes = [Note(f"shader parameters are visible only in the shader body: pass "
+                              f"'{e.id}' as an argument")]
             self.sink.error("E100", f"unknown name '{e.id}'", e.span, notes)
             return
         e.ref = sym
@@ -555,7 +578,7 @@ class Checker:
         e.rate = sym.rate
         self.used_symbols.add(id(sym))
         if sym.kind == "global":
-            self.globals_used.add(sym.name)
+            self.ctx.globals.add(sym.name)
 
     def _e_Unary(self, e: A.Unary) -> None:
         self._expr(e.operand)
@@ -751,7 +774,7 @@ class Checker:
             return
         e.ref = ov
         e.type = ov.ret
-        self.builtins_used.add(e.name)
+        self.ctx.builtins.add(e.name)
         nfixed = len(ov.args)
         for i, a in enumerate(e.args):
             want = ov.args[i] if i < nfixed else ov.variadic
@@ -761,8 +784,8 @@ class Checker:
         if e.name == "tex":
             self._resource_string(e.args[0], "texture name")
             name = _string_value(e.args[0])
-            if name is not None and name not in self.textures:
-                self.textures.append(name)
+            if name is not None and name not in self.ctx.textures:
+                self.ctx.textures.append(name)
             e.rate = max(e.args[1].rate, Rate.SCENE)
         elif e.name == "spline":
             self._spline_args(e, ov)
@@ -837,16 +860,33 @@ class Checker:
             self.sink.error("E110", f"'{fn.name}' takes {len(fn.params)} argument(s), "
                             f"got {len(e.args)}", e.span, [Note("defined here", fn.span)])
             return
+        outputs: list[tuple[A.Symbol, tuple[int, ...], int]] = []
         for i, (a, p) in enumerate(zip(e.args, fn.params)):
             if a.type is None or p.symbol is None:
                 continue
             if p.is_output:
+                path = _lvalue_path(a)
+                if path is not None:
+                    # outputs are written back one by one, so two names for one value
+                    # would make the result depend on the order
+                    for sym, other, j in outputs:
+                        if sym is path[0] and (other[:len(path[1])] == path[1]
+                                               or path[1][:len(other)] == other):
+                            self.sink.error("E129", f"arguments {j + 1} and {i + 1} of "
+                                            f"'{fn.name}' are outputs naming the same "
+                                            "variable", a.span)
+                    outputs.append((path[0], path[1], i))
                 if self.cond_depth:
                     self.sink.error("E127", f"'{fn.name}' has output parameters, so it cannot be "
                                     "called inside ?:, && or ||", e.span)
-                if self._lvalue(a) is None:
+                root = a
+                while isinstance(root, (A.Member, A.Index)):
+                    root = root.obj
+                if not isinstance(root, A.Name):
                     self.sink.error("E123", f"argument {i + 1} of '{fn.name}' is an output: "
                                     "pass a variable", a.span)
+                    continue
+                if self._lvalue(a) is None:  # _lvalue said why (a parameter, a global...)
                     continue
                 if a.type != p.symbol.type:
                     self.sink.error("E104", f"output argument {i + 1} of '{fn.name}' must be a "
@@ -893,23 +933,41 @@ class Checker:
             return None
 
     def _check_recursion(self) -> None:
-        state: dict[str, int] = {}
-
-        def visit(name: str, chain: list[str]) -> None:
-            state[name] = 1
-            for callee in sorted(self.call_graph.get(name, ())):
-                if state.get(callee) == 1:
-                    cyc = chain[chain.index(callee):] + [callee] if callee in chain else [callee]
-                    fn = self.functions[callee]
-                    self.sink.error("E115", "recursion is not allowed: "
-                                    + " -> ".join(cyc), fn.span)
-                elif state.get(callee) is None:
-                    visit(callee, chain + [callee])
-            state[name] = 2
-
-        for name in sorted(self.call_graph):
-            if state.get(name) is None:
-                visit(name, [name])
+        """Reject call cycles, then call chains deeper than MAX_CALL_DEPTH (both found
+        without recursing in Python, so a long chain cannot exhaust the stack here)."""
+        state: dict[str, int] = {}  # 1: on the current path, 2: finished
+        depth: dict[str, int] = {}
+        cyclic = False
+        for root in sorted(self.call_graph):
+            if root in state:
+                continue
+            state[root] = 1
+            path = [root]
+            stack = [iter(sorted(self.call_graph.get(root, ())))]
+            while stack:
+                callee = next(stack[-1], None)
+                if callee is None:
+                    stack.pop()
+                    done = path.pop()
+                    state[done] = 2
+                    depth[done] = 1 + max((depth.get(c, 0) for c in self.call_graph.get(done, ())),
+                                          default=0)
+                elif state.get(callee) == 1:
+                    cyc = path[path.index(callee):] + [callee]
+                    self.sink.error("E115", "recursion is not allowed: " + " -> ".join(cyc),
+                                    self.functions[callee].span)
+                    cyclic = True
+                elif callee not in state:
+                    state[callee] = 1
+                    path.append(callee)
+                    stack.append(iter(sorted(self.call_graph.get(callee, ()))))
+        if cyclic:
+            return
+        for fn in self.program.functions:
+            if depth.get(fn.name, 0) > MAX_CALL_DEPTH:
+                self.sink.error("E128", f"calls through '{fn.name}' nest {depth[fn.name]} "
+                                f"functions deep; the limit is {MAX_CALL_DEPTH}", fn.span)
+                return
 
     def _mark_used_functions(self) -> None:
         seen: set[str] = set()
@@ -935,6 +993,17 @@ def _plain(v: Any) -> Any:
     if isinstance(v, np.floating):
         return float(v)
     return v
+
+
+def _lvalue_path(e: A.Expr) -> tuple[A.Symbol, tuple[int, ...]] | None:
+    """The variable an lvalue names and the component indices leading to it."""
+    comps: list[int] = []
+    while isinstance(e, A.Member):
+        comps.append(e.index)
+        e = e.obj
+    if isinstance(e, A.Name) and e.ref is not None:
+        return e.ref, tuple(reversed(comps))
+    return None
 
 
 def _string_value(e: A.Expr) -> str | None:

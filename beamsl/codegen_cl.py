@@ -8,8 +8,6 @@ interpreter, and is skipped when no lane takes it.
 """
 from __future__ import annotations
 
-import struct
-
 import numpy as np
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,8 +44,9 @@ class KernelInterface:
 
 
 def flit(x: float) -> str:
-    """A float32 literal that round-trips."""
-    f = struct.unpack("f", struct.pack("f", float(x)))[0] if abs(float(x)) < 3.4e38 else x
+    """A float32 literal that round-trips; beyond the float32 range, +-INFINITY."""
+    with np.errstate(over="ignore"):
+        f = float(np.float32(x))
     if f != f:
         return "NAN"
     if f in (float("inf"), float("-inf")):
@@ -195,7 +194,9 @@ class CodeGen:
 
     def local_names(self, sym: A.Symbol) -> list[str]:
         if id(sym) not in self.names:
-            base = self.fresh(sym.name)
+            # the prefix keeps shader names clear of OpenCL keywords, builtins, macros
+            # and the render kernel's own variables
+            base = self.fresh(f"l_{sym.name}")
             self.names[id(sym)] = ([base] if not sym.type.is_triple else
                                    [f"{base}_{c}" for c in ("rgb" if sym.type == Type.COLOR
                                                             else "xyz")])
@@ -209,6 +210,8 @@ class CodeGen:
         if e.op == "+":
             return a
         if e.op == "-":
+            if a.type == Type.INT:
+                return V([self.call_rt("bsl_ineg", [a], a.vec)], a.vec, a.type)
             return V([f"(-{c})" for c in a.comps], a.vec, a.type)
         m = self.to_mask(a)
         return V([f"BSL_NOT({m.comps[0]})" if m.vec else f"(!{m.comps[0]})"], m.vec, Type.BOOL)
@@ -243,7 +246,11 @@ class CodeGen:
         ac, bc = _spread(a.comps, n), _spread(b.comps, n)
         out: list[str] = []
         for x, y in zip(ac, bc):
-            if op in ("+", "-", "*"):
+            if op in ("+", "-", "*") and t == Type.INT:
+                # wrapping 32-bit arithmetic: signed overflow is undefined in C
+                fn = {"+": "bsl_iadd", "-": "bsl_isub", "*": "bsl_imul"}[op]
+                out.append(self.call_rt(fn, [V([x], a.vec, a.type), V([y], b.vec, b.type)], vec))
+            elif op in ("+", "-", "*"):
                 out.append(f"({x} {op} {y})")
             else:
                 fn = {("/", False): "bsl_div", ("%", False): "bsl_fmod", ("^", False): "bsl_pow",
@@ -297,8 +304,7 @@ class CodeGen:
         if t == Type.INT:
             if src == Type.BOOL:
                 return V([f"BSL_MASK_TO_INT({c})" if a.vec else c], a.vec, t)
-            return V([f"BSL_CONVERT_VINT_SAT({c})" if a.vec else f"convert_int_sat({c})"],
-                     a.vec, t)
+            return V([f"bsl_ftoi_v({c})" if a.vec else f"bsl_ftoi_s({c})"], a.vec, t)
         if t == Type.FLOAT:
             if src == Type.BOOL:
                 c = f"BSL_MASK_TO_INT({c})" if a.vec else c
@@ -323,6 +329,10 @@ class CodeGen:
         sfx = ("_v" if vec else "_s") if name.startswith("bsl_") else ""
         if vec:
             args = [self.bcast(a) for a in args]
+        if ov.componentwise and e.name == "abs" and ov.ret == Type.INT:
+            # OpenCL's abs(int) is unsigned; reinterpret so abs(INT_MIN) stays INT_MIN
+            cast = "BSL_AS_VINT" if vec else "as_int"
+            return V([f"{cast}(abs({args[0].comps[0]}))"], vec, Type.INT)
         if ov.componentwise:
             n = 3 if ov.ret.is_triple else 1
             return V([f"{name}{sfx}({', '.join(_spread(a.comps, n)[i] for a in args)})"

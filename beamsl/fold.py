@@ -20,6 +20,11 @@ class FoldError(Exception):
 
 def fold(e: A.Expr, env: Callable[[A.Symbol], Any] | None = None) -> Any:
     """Value of a constant expression (a NumPy scalar, or a (3,1) array for triples)."""
+    with np.errstate(all="ignore"):  # inf and NaN follow IEEE rules, as when interpreted
+        return _fold(e, env)
+
+
+def _fold(e: A.Expr, env: Callable[[A.Symbol], Any] | None) -> Any:
     if isinstance(e, A.Literal):
         v = e.value
         if isinstance(v, tuple):
@@ -41,27 +46,27 @@ def fold(e: A.Expr, env: Callable[[A.Symbol], Any] | None = None) -> Any:
                 return v
         raise FoldError(e.id)
     if isinstance(e, A.Unary):
-        return sem.unary_op(e.op, e.operand.type, fold(e.operand, env))
+        return sem.unary_op(e.op, e.operand.type, _fold(e.operand, env))
     if isinstance(e, A.Binary):
-        left = fold(e.left, env)
+        left = _fold(e.left, env)
         if e.op == "&&" and not bool(np.all(left)):
             return np.bool_(False)
         if e.op == "||" and bool(np.all(left)):
             return np.bool_(True)
-        return sem.binary_op(e.op, e.left.type, left, fold(e.right, env))
+        return sem.binary_op(e.op, e.left.type, left, _fold(e.right, env))
     if isinstance(e, A.Ternary):
-        c = fold(e.cond, env)
-        return fold(e.then, env) if bool(np.all(c != 0)) else fold(e.other, env)
+        c = _fold(e.cond, env)
+        return _fold(e.then, env) if bool(np.all(c != 0)) else _fold(e.other, env)
     if isinstance(e, A.Construct):
-        vals = [fold(a, env) for a in e.args]
+        vals = [_fold(a, env) for a in e.args]
         return construct(e.target, [a.type for a in e.args], vals)
     if isinstance(e, A.Member):
-        return np.asarray(fold(e.obj, env))[e.index]
+        return np.asarray(_fold(e.obj, env))[e.index]
     if isinstance(e, A.Call):
         ov = e.ref
         if ov is None or not hasattr(ov, "impl") or ov.impl is None or not ov.foldable:
             raise FoldError(e.name)
-        return ov.impl(*[fold(a, env) for a in e.args])
+        return ov.impl(*[_fold(a, env) for a in e.args])
     raise FoldError(type(e).__name__)
 
 

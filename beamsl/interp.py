@@ -15,12 +15,14 @@ import numpy as np
 
 from . import ast as A
 from . import semantics as sem
+from .diagnostics import BeamslError
 from .fold import construct
 from .types import Type
 
 
-class InterpError(Exception):
-    """A resource the shader needs (a texture) was not supplied."""
+class InterpError(BeamslError):
+    """A resource the shader needs (a texture) was not supplied, or the program nests
+    too deeply to evaluate."""
 
 
 @dataclass
@@ -80,7 +82,12 @@ class Interpreter:
         sh = self.shader
         for o in ("ft", "fb", "fe", "ff", "radiance"):
             frame.values[("out", o)] = np.zeros((3, 1))  # type: ignore[index]
-        self._exec_block(sh.body, frame, True)
+        try:
+            with np.errstate(all="ignore"):  # inf and NaN follow IEEE rules, silently
+                self._exec_block(sh.body, frame, True)
+        except RecursionError:
+            raise InterpError(f"shader '{sh.name}' nests calls and expressions too deeply to "
+                              "interpret") from None
         out = {o: np.broadcast_to(frame.values[("out", o)], (3, n)).astype(np.float64)  # type: ignore[index]
                for o in ("ft", "fb", "fe", "ff", "radiance")}
         if "radiance" in sh.outputs_written:
@@ -226,9 +233,10 @@ class Interpreter:
             if tex is None:
                 raise InterpError(f"texture '{args[0]}' was not supplied")
             s = np.asarray(args[1], dtype=np.float64)
-            return np.moveaxis(np.asarray(tex.lookup(s), dtype=np.float64), -1, 0)
+            return _triple(np.moveaxis(np.asarray(tex.lookup(s), dtype=np.float64), -1, 0))
         if e.name == "spline":
-            return self._spline(e, args)
+            out = self._spline(e, args)
+            return _triple(out) if e.type.is_triple else out
         return target.impl(*args)
 
     def _spline(self, e: A.Call, args: list[Any]) -> Any:
@@ -251,6 +259,11 @@ class Interpreter:
         if fn.ret_type is None or fn.ret_type == Type.VOID:
             return None
         return callee.result if callee.result is not None else _zero(fn.ret_type)
+
+
+def _triple(x: np.ndarray) -> np.ndarray:
+    """A colour computed from uniform inputs has shape (3,); values are (3, 1) or (3, n)."""
+    return x.reshape(3, 1) if x.ndim == 1 else x
 
 
 def _spline_knots(spline, basis: str, t: np.ndarray, knots: list[np.ndarray]) -> np.ndarray:

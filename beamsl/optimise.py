@@ -22,6 +22,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import ast as A
+from .diagnostics import CompileError, Diagnostic
 from .fold import FoldError, fold
 from .types import Rate, Type
 
@@ -39,13 +40,30 @@ class Specialisation:
 
 def optimise(program: A.Program, spec: Specialisation | None,
              passes: tuple[str, ...] = PASSES) -> A.Block:
-    """Run ``passes`` on a copy of the shader body and return the new body."""
+    """Run ``passes`` on a copy of the shader body and return the new body.
+
+    Raises ``CompileError`` (E204) for a program whose inlined body nests deeper than
+    Python can walk (deep expressions around calls, repeated down a chain of calls).
+    """
+    try:
+        return _optimise(program, spec, passes)
+    except RecursionError:
+        sh = program.shader
+        raise CompileError([Diagnostic(
+            "error", "E204", "the shader nests calls and expressions too deeply to inline; "
+            "split deep expressions into local variables", sh.span if sh else None)]) from None
+
+
+def _optimise(program: A.Program, spec: Specialisation | None,
+              passes: tuple[str, ...]) -> A.Block:
     sh = program.shader
     assert sh is not None
     memo: dict[int, Any] = {id(f): f for f in program.functions}
+    # parameters keep their symbols, so the copy still names the shader's own parameters
+    memo.update({id(p.symbol): p.symbol for p in sh.params if p.symbol is not None})
     body: A.Block = copy.deepcopy(sh.body, memo)
     if "inline" in passes:
-        body = Inliner().block(body)
+        body = lower_shader_returns(Inliner().block(body))
     if "specialise" in passes and spec is not None:
         specialise(body, sh, spec)
     for _ in range(4):  # folding exposes constants, propagation exposes folds
@@ -177,6 +195,19 @@ class Inliner:
             return A.Literal(0, type=Type.INT, rate=Rate.CONSTANT)
         return A.Name(ret_sym.name, ref=ret_sym, type=ret_sym.type, rate=Rate.SAMPLE,
                       span=call.span)
+
+
+def lower_shader_returns(body: A.Block) -> A.Block:
+    """``return;`` in the shader body ends the shader for the lanes taking it: a flag."""
+    if not any(isinstance(n, A.Return) for n in A.walk(body)):
+        return body
+    done = A.Symbol("shader_done", Type.BOOL, "local", Rate.SAMPLE, body.span)
+    lowered, needs_flag = _lower_returns(body.body, None, done, top=True)
+    if needs_flag:
+        lowered.insert(0, A.VarDecl("bool", done.name, A.Literal(False, type=Type.BOOL,
+                                                                  rate=Rate.CONSTANT),
+                                    symbol=done, span=body.span))
+    return A.Block(lowered, span=body.span)
 
 
 def _substitute(node: Any, aliases: dict[int, A.Expr]) -> None:
@@ -513,7 +544,9 @@ def value_rates(body: A.Block) -> dict[int, Rate]:
             if st.other is not None:
                 changed |= visit(st.other, c)
         elif isinstance(st, A.For):
-            rates.setdefault(id(st.init.symbol), max(ctl, Rate.SCENE))
+            # the counter runs the same in every lane (constant bounds, never assigned
+            # in the body), so it stays a scalar even under a per-sample condition
+            rates.setdefault(id(st.init.symbol), Rate.SCENE)
             changed |= visit(st.body, ctl)
         return changed
 

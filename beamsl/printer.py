@@ -18,16 +18,24 @@ def expr_text(e: A.Expr, typed: bool = False) -> str:
                 return "true" if v else "false"
             if isinstance(v, str):
                 return '"' + v.replace('"', '\\"') + '"'
-            return _num(v) if isinstance(v, float) else str(v)
+            text = _num(v) if isinstance(v, float) else str(v)
+            # a folded negative constant: "-x" must not meet another sign ("--" is a token)
+            return f"({text})" if text.startswith("-") and prec else text
         if isinstance(e, A.Name):
             if typed and e.ref is not None:
                 return f"{e.id}:{e.type}@{e.ref.rate.name.lower()}"
             return e.id
         if isinstance(e, A.Unary):
-            return f"{e.op}{go(e.operand, 7)}"
+            inner = go(e.operand, 7)
+            if inner[:1] in ("-", "+"):  # "--" and "++" are tokens of their own
+                inner = f"({inner})"
+            s = f"{e.op}{inner}"
+            return f"({s})" if prec > 7 else s  # -x ^ 2 is -(x ^ 2)
         if isinstance(e, A.Binary):
             p = _PREC[e.op]
-            s = f"{go(e.left, p)} {e.op} {go(e.right, p + 1)}"
+            right_assoc = e.op == "^"
+            s = (f"{go(e.left, p + right_assoc)} {e.op} "
+                 f"{go(e.right, p + (not right_assoc))}")
             return f"({s})" if p < prec else s
         if isinstance(e, A.Ternary):
             s = f"{go(e.cond, 1)} ? {go(e.then)} : {go(e.other)}"

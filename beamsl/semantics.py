@@ -12,6 +12,10 @@ folded constant can never disagree with an interpreted one.  The OpenCL runtime
 - ``exp(x)`` saturates at ``exp(88)`` so it never overflows to infinity.
 - ``acos``/``asin`` clamp their argument to [-1, 1]; ``atan2(0, 0) = 0``.
 - ``normalize(0) = 0``; float-to-int conversion truncates and saturates, NaN gives 0.
+- ``min``, ``max`` and ``clamp`` ignore a NaN operand (IEEE minNum/maxNum, OpenCL's
+  ``fmin``/``fmax``), so the clamping edges above also map a NaN input to their bound:
+  ``sqrt(NaN) = 0``, ``log(NaN) = log(FLT_MIN)``, ``exp(NaN) = exp(88)``,
+  ``acos(NaN) = acos(-1)``; ``sign(NaN) = 0``.
 - ints are 32-bit; ``/`` truncates toward zero, ``%`` takes the dividend's sign.
 """
 from __future__ import annotations
@@ -74,11 +78,12 @@ def imod(a, b) -> np.ndarray:
 
 
 def mod_(a, b) -> np.ndarray:
-    """GLSL/OSL mod: a - b*floor(a/b); 0 where b == 0."""
+    """GLSL/OSL mod: a - b*floor(a/b) (computed exactly, from fmod); 0 where b == 0."""
     a, b = _f(a), _f(b)
     with np.errstate(all="ignore"):
-        safe = np.where(b == 0.0, 1.0, b)
-        return np.where(b == 0.0, 0.0, a - safe * np.floor(a / safe))
+        r = np.fmod(a, np.where(b == 0.0, 1.0, b))
+        r = np.where((r != 0.0) & ((r < 0.0) != (b < 0.0)), r + b, r)
+        return np.where(b == 0.0, 0.0, r)
 
 
 def pow_(x, y) -> np.ndarray:
@@ -93,31 +98,27 @@ def pow_(x, y) -> np.ndarray:
 
 
 def exp_(x) -> np.ndarray:
-    return np.exp(np.minimum(_f(x), EXP_MAX_ARG))
+    return np.exp(np.fmin(_f(x), EXP_MAX_ARG))
 
 
 def exp2_(x) -> np.ndarray:
-    return np.exp2(np.minimum(_f(x), EXP_MAX_ARG / np.log(2.0)))
+    return np.exp2(np.fmin(_f(x), EXP_MAX_ARG / np.log(2.0)))
 
 
 def log_(x) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.log(np.maximum(_f(x), FLT_MIN))
+    return np.log(np.fmax(_f(x), FLT_MIN))
 
 
 def log2_(x) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.log2(np.maximum(_f(x), FLT_MIN))
+    return np.log2(np.fmax(_f(x), FLT_MIN))
 
 
 def log10_(x) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.log10(np.maximum(_f(x), FLT_MIN))
+    return np.log10(np.fmax(_f(x), FLT_MIN))
 
 
 def sqrt_(x) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.sqrt(np.maximum(_f(x), 0.0))
+    return np.sqrt(np.fmax(_f(x), 0.0))
 
 
 def inversesqrt_(x) -> np.ndarray:
@@ -127,11 +128,11 @@ def inversesqrt_(x) -> np.ndarray:
 
 
 def acos_(x) -> np.ndarray:
-    return np.arccos(np.clip(_f(x), -1.0, 1.0))
+    return np.arccos(clamp_(x, -1.0, 1.0))
 
 
 def asin_(x) -> np.ndarray:
-    return np.arcsin(np.clip(_f(x), -1.0, 1.0))
+    return np.arcsin(clamp_(x, -1.0, 1.0))
 
 
 def fract_(x) -> np.ndarray:
@@ -140,7 +141,8 @@ def fract_(x) -> np.ndarray:
 
 
 def sign_(x) -> np.ndarray:
-    return np.sign(_f(x))
+    x = _f(x)
+    return np.where(np.isnan(x), 0.0, np.sign(x))
 
 
 def round_(x) -> np.ndarray:
@@ -150,7 +152,20 @@ def round_(x) -> np.ndarray:
 
 
 def clamp_(x, lo, hi) -> np.ndarray:
-    return np.minimum(np.maximum(_f(x), _f(lo)), _f(hi))
+    return np.fmin(np.fmax(_f(x), _f(lo)), _f(hi))
+
+
+def min_(a, b) -> np.ndarray:
+    return np.fmin(_f(a), _f(b))
+
+
+def max_(a, b) -> np.ndarray:
+    return np.fmax(_f(a), _f(b))
+
+
+def iabs(x) -> np.ndarray:
+    """|x| in 32 bits: abs(INT_MIN) wraps to INT_MIN, as the kernel's bit pattern does."""
+    return wrap_int(np.abs(_i(x)))
 
 
 def iclamp(x, lo, hi) -> np.ndarray:
@@ -169,7 +184,7 @@ def step_(edge, x) -> np.ndarray:
 def smoothstep_(e0, e1, x) -> np.ndarray:
     """Hermite step; where e0 == e1 it is step(e0, x)."""
     e0, e1, x = _f(e0), _f(e1), _f(x)
-    t = np.clip(fdiv(x - e0, e1 - e0), 0.0, 1.0)
+    t = clamp_(fdiv(x - e0, e1 - e0), 0.0, 1.0)
     s = t * t * (3.0 - 2.0 * t)
     return np.where(e0 == e1, step_(e0, x), s)
 

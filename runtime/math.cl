@@ -5,9 +5,11 @@
 #define BSL_MATH_TEMPLATE(T, IT, SFX, BC)                                              \
 inline T bsl_div##SFX(T a, T b) { return select(a / b, BC(0.0f), (IT)(b == BC(0.0f))); }  \
 inline T bsl_fmod##SFX(T a, T b) { return select(fmod(a, b), BC(0.0f), (IT)(b == BC(0.0f))); } \
+/* a - b floor(a / b), exactly: from fmod (exact), moved into b's sign */             \
 inline T bsl_mod##SFX(T a, T b) {                                                      \
-    T q = select(b, BC(1.0f), (IT)(b == BC(0.0f)));                                    \
-    return select(a - q * floor(a / q), BC(0.0f), (IT)(b == BC(0.0f)));                \
+    T r = fmod(a, select(b, BC(1.0f), (IT)(b == BC(0.0f))));                           \
+    r = select(r, r + b, (IT)((r != BC(0.0f)) & ((r < BC(0.0f)) != (b < BC(0.0f)))));  \
+    return select(r, BC(0.0f), (IT)(b == BC(0.0f)));                                   \
 }                                                                                      \
 inline T bsl_sqrt##SFX(T x) { return sqrt(fmax(x, BC(0.0f))); }                        \
 inline T bsl_inversesqrt##SFX(T x) {                                                   \
@@ -17,7 +19,7 @@ inline T bsl_log##SFX(T x) { return log(fmax(x, BC(BSL_FLT_MIN))); }            
 inline T bsl_log2##SFX(T x) { return log2(fmax(x, BC(BSL_FLT_MIN))); }                 \
 inline T bsl_log10##SFX(T x) { return log10(fmax(x, BC(BSL_FLT_MIN))); }               \
 inline T bsl_exp##SFX(T x) { return exp(fmin(x, BC(88.0f))); }                         \
-inline T bsl_exp2##SFX(T x) { return exp2(fmin(x, BC(126.95622f))); }                  \
+inline T bsl_exp2##SFX(T x) { return exp2(fmin(x, BC(126.95716f))); }  /* 88 / ln 2 */ \
 inline T bsl_acos##SFX(T x) { return acos(clamp(x, BC(-1.0f), BC(1.0f))); }            \
 inline T bsl_asin##SFX(T x) { return asin(clamp(x, BC(-1.0f), BC(1.0f))); }            \
 inline T bsl_fract##SFX(T x) { return x - floor(x); }                                  \
@@ -61,19 +63,47 @@ BSL_MATH_TEMPLATE(vfloat, vint, _v, BSL_BC_V)
 #define bsl_pow_v bsl_pow_s
 #endif
 
-/* Integer division and remainder, 0 for a zero divisor (C truncation otherwise). */
-inline int bsl_idiv_s(int a, int b) { return b == 0 ? 0 : a / (b == 0 ? 1 : b); }
-inline int bsl_imod_s(int a, int b) { return b == 0 ? 0 : a % (b == 0 ? 1 : b); }
+/* float -> int truncates and saturates; NaN gives 0 (convert_int_sat promises that, but
+ * not every implementation keeps the promise). */
+inline int bsl_ftoi_s(float x) { return isnan(x) ? 0 : convert_int_sat(x); }
 #if BSL_LANES > 1
+inline vint bsl_ftoi_v(vfloat x) { return select(BSL_CONVERT_VINT_SAT(x), (vint)(0), isnan(x)); }
+#else
+#define bsl_ftoi_v bsl_ftoi_s
+#endif
+
+/* 32-bit int arithmetic wraps (two's complement), as in beamsl/semantics.py; signed
+ * overflow is undefined in C, so it is done on the unsigned bit patterns. */
+inline int bsl_iadd_s(int a, int b) { return as_int(as_uint(a) + as_uint(b)); }
+inline int bsl_isub_s(int a, int b) { return as_int(as_uint(a) - as_uint(b)); }
+inline int bsl_imul_s(int a, int b) { return as_int(as_uint(a) * as_uint(b)); }
+inline int bsl_ineg_s(int a) { return as_int(0u - as_uint(a)); }
+
+/* Integer division and remainder, 0 for a zero divisor (C truncation otherwise);
+ * dividing by -1 negates (wrapping), since INT_MIN / -1 overflows (and traps on CPUs). */
+inline int bsl_idiv_s(int a, int b) {
+    return b == 0 ? 0 : (b == -1 ? bsl_ineg_s(a) : a / (b == 0 || b == -1 ? 1 : b));
+}
+inline int bsl_imod_s(int a, int b) { return (b == 0 || b == -1) ? 0 : a % b; }
+#if BSL_LANES > 1
+inline vint bsl_iadd_v(vint a, vint b) { return BSL_AS_VINT(BSL_AS_VUINT(a) + BSL_AS_VUINT(b)); }
+inline vint bsl_isub_v(vint a, vint b) { return BSL_AS_VINT(BSL_AS_VUINT(a) - BSL_AS_VUINT(b)); }
+inline vint bsl_imul_v(vint a, vint b) { return BSL_AS_VINT(BSL_AS_VUINT(a) * BSL_AS_VUINT(b)); }
+inline vint bsl_ineg_v(vint a) { return BSL_AS_VINT((vuint)(0) - BSL_AS_VUINT(a)); }
 inline vint bsl_idiv_v(vint a, vint b) {
-    vint s = select(b, (vint)(1), b == (vint)(0));
-    return select(a / s, (vint)(0), b == (vint)(0));
+    vint special = (b == (vint)(0)) | (b == (vint)(-1));
+    vint q = a / select(b, (vint)(1), special);
+    return select(select(q, bsl_ineg_v(a), b == (vint)(-1)), (vint)(0), b == (vint)(0));
 }
 inline vint bsl_imod_v(vint a, vint b) {
-    vint s = select(b, (vint)(1), b == (vint)(0));
-    return select(a % s, (vint)(0), b == (vint)(0));
+    vint special = (b == (vint)(0)) | (b == (vint)(-1));
+    return select(a % select(b, (vint)(1), special), (vint)(0), special);
 }
 #else
+#define bsl_iadd_v bsl_iadd_s
+#define bsl_isub_v bsl_isub_s
+#define bsl_imul_v bsl_imul_s
+#define bsl_ineg_v bsl_ineg_s
 #define bsl_idiv_v bsl_idiv_s
 #define bsl_imod_v bsl_imod_s
 #endif

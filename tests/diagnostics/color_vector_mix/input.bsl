@@ -1,0 +1,4 @@
+shader t()
+{
+    radiance = power + beam_dir;
+}

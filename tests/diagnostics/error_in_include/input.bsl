@@ -1,0 +1,6 @@
+#include "lib.bsl"
+
+shader t()
+{
+    radiance = color(falloff(u));
+}

@@ -1,0 +1,5 @@
+// helper functions
+float falloff(float x)
+{
+    return exp(-x * sigma);
+}

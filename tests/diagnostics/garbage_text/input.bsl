@@ -1,0 +1,2 @@
+shader t() { radiance = color(u) @ $ ` 0x1F; }
+éè ☃ ### ;;; }}} {{{

@@ -1,0 +1,2 @@
+#include "b.bsl"
+float fa(float x) { return x; }

@@ -1,0 +1,2 @@
+#include "a.bsl"
+float fb(float x) { return x; }

@@ -1,0 +1,2 @@
+#include "a.bsl"
+shader t() { radiance = color(u); }

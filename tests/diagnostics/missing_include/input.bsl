@@ -1,0 +1,2 @@
+#include "nowhere.bsl"
+shader t() { radiance = color(u); }

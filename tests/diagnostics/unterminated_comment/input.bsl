@@ -1,0 +1,5 @@
+shader t()
+{
+    /* the comment starts here
+    radiance = color(u);
+}

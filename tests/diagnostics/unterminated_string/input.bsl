@@ -1,0 +1,4 @@
+shader t()
+{
+    radiance = tex("ramp.png, u);
+}

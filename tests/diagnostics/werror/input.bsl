@@ -1,0 +1,5 @@
+shader t(float unused_param = 1.0)
+{
+    float spare = 2.0;
+    radiance = color(v);
+}
