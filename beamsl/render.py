@@ -209,11 +209,16 @@ def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None =
 
 
 def specialisation(shader: Shader, values: Mapping[str, Any], medium: Medium,
-                   options: RenderOptions) -> Specialisation | None:
-    """What to bake into the kernel; None when specialisation is off."""
+                   options: RenderOptions) -> Specialisation:
+    """What to bake into the kernel.  String parameters name textures and spline bases, so
+    they are always baked (even when interactive or with specialisation off); everything
+    else only when ``options.specialise`` is on and the parameter is not interactive."""
+    strings = {p.name for p in shader.decl.params
+               if p.symbol is not None and p.symbol.type == Type.STRING}
+    interactive = {p.name for p in shader.decl.params if p.interactive} - strings
     if not options.specialise:
-        return None
-    interactive = {p.name for p in shader.decl.params if p.interactive}
+        return Specialisation(params={k: v for k, v in values.items() if k in strings},
+                              scene={}, interactive=interactive)
     return Specialisation(params={k: v for k, v in values.items() if k not in interactive},
                           scene=scene_globals(medium, options), interactive=interactive)
 

@@ -153,3 +153,19 @@ def test_depth_image_ends_camera_rays() -> None:
     left, right = slice(0, CAMERA.width // 2), slice(CAMERA.width // 2, None)
     assert a[:, left].sum() < 0.9 * free[:, left].sum()  # the wall hides beams behind it
     assert a[:, right].sum() <= free[:, right].sum() * (1 + 1e-6)
+
+
+def test_string_parameters_are_bound_at_every_optimisation_level(tmp_path) -> None:
+    from beamsl.texture import texture_from_array
+    sh = beamsl.compile('shader t(string map = "a" [[ interactive ]]) '
+                        '{ fb = tex(map, v / length); }')
+    textures = {"a": texture_from_array([0.2, 1.0]), "b": texture_from_array([1.0, 0.1])}
+    beams = random_beams(10, 9)
+    med = beamsl.Medium(sigma_s=0.3)
+    for spec in (True, False):
+        opts = RenderOptions(specialise=spec)
+        for name in ("a", "b"):
+            a = beamsl.render(sh, beams, CAMERA, med, {"map": name}, textures, opts).image
+            b = beamsl.render(sh, beams, CAMERA, med, {"map": name}, textures, opts,
+                              backend="interp").image
+            assert rel_l2(a, b) <= 1e-4
