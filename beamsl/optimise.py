@@ -79,34 +79,112 @@ def _optimise(program: A.Program, spec: Specialisation | None,
 
 
 def propagate_constants(body: A.Block) -> bool:
-    """Replace reads of locals whose only definition is a literal initialiser."""
-    assigned: set[int] = set()
-    for n in A.walk(body):
+    """Flow-sensitive constant propagation of locals through straight-line code: a local
+    assigned a literal is replaced by it where it is read until the next assignment that
+    may change it; an ``if`` whose condition becomes constant keeps one branch (this
+    removes the flags that lowered ``return`` statements leave behind).  Returns whether
+    anything changed."""
+    prop = _Propagator()
+    body.body = prop.stmts(body.body, {})
+    return prop.changed
+
+
+class _Propagator:
+    def __init__(self) -> None:
+        self.changed = False
+
+    def expr(self, e: A.Expr, env: dict[int, A.Literal]) -> A.Expr:
+        if isinstance(e, A.Name):
+            lit = env.get(id(e.ref)) if e.ref is not None else None
+            if lit is None:
+                return e
+            self.changed = True
+            return A.Literal(lit.value, type=lit.type, rate=Rate.CONSTANT, span=e.span)
+        for name, val in list(vars(e).items()):
+            if name in ("ref", "type", "rate", "span"):
+                continue
+            if isinstance(val, A.Expr):
+                setattr(e, name, self.expr(val, env))
+            elif isinstance(val, list) and val and isinstance(val[0], A.Expr):
+                setattr(e, name, [self.expr(x, env) for x in val])
+        return fold_expr(e)
+
+    def stmts(self, body: list[A.Stmt], env: dict[int, A.Literal]) -> list[A.Stmt]:
+        out: list[A.Stmt] = []
+        for st in body:
+            out.extend(self.stmt(st, env))
+        return out
+
+    def stmt(self, st: A.Stmt, env: dict[int, A.Literal]) -> list[A.Stmt]:
+        if isinstance(st, A.VarDecl):
+            if st.init is not None:
+                st.init = self.expr(st.init, env)
+            _track(env, st.symbol, st.init)
+            return [st]
+        if isinstance(st, A.Assign):
+            st.value = self.expr(st.value, env)
+            root = _root_symbol(st.target)
+            whole = isinstance(st.target, A.Name) and st.op == "="
+            _track(env, root, st.value if whole else None)
+            return [st]
+        if isinstance(st, A.ExprStmt):
+            st.expr = self.expr(st.expr, env)
+            return [st]
+        if isinstance(st, A.Return):
+            if st.value is not None:
+                st.value = self.expr(st.value, env)
+            return [st]
+        if isinstance(st, A.Block):
+            st.body = self.stmts(st.body, env)
+            return [st] if st.body else []
+        if isinstance(st, A.If):
+            st.cond = self.expr(st.cond, env)
+            if isinstance(st.cond, A.Literal):
+                self.changed = True
+                taken = st.then if st.cond.value else st.other
+                return self.stmt(_blk(taken), env) if taken is not None else []
+            branches = [b for b in (st.then, st.other) if b is not None]
+            st.then = _blk(st.then)
+            st.then.body = self.stmts(st.then.body, dict(env))
+            if st.other is not None:
+                st.other = _blk(st.other)
+                st.other.body = self.stmts(st.other.body, dict(env))
+            for b in branches:
+                _forget_assigned(env, b)
+            return [st]
+        if isinstance(st, A.For):
+            _forget_assigned(env, st.body)
+            env.pop(id(st.init.symbol), None)
+            st.body = _blk(st.body)
+            st.body.body = self.stmts(st.body.body, dict(env))
+            _forget_assigned(env, st.body)
+            return [st]
+        raise TypeError(type(st).__name__)
+
+
+def _root_symbol(target: A.Expr) -> A.Symbol | None:
+    while isinstance(target, A.Member):
+        target = target.obj
+    return target.ref if isinstance(target, A.Name) else None
+
+
+def _track(env: dict[int, A.Literal], sym: A.Symbol | None, value: A.Expr | None) -> None:
+    if sym is None:
+        return
+    if sym.kind == "local" and isinstance(value, A.Literal) and not isinstance(value.value, str):
+        env[id(sym)] = value
+    else:
+        env.pop(id(sym), None)
+
+
+def _forget_assigned(env: dict[int, A.Literal], st: A.Stmt) -> None:
+    for n in A.walk(st):
         if isinstance(n, A.Assign):
-            root = n.target
-            while isinstance(root, A.Member):
-                root = root.obj
-            if isinstance(root, A.Name) and root.ref is not None:
-                assigned.add(id(root.ref))
-    consts: dict[int, A.Literal] = {}
-    for n in A.walk(body):
-        if isinstance(n, A.VarDecl) and n.symbol is not None and id(n.symbol) not in assigned \
-                and isinstance(n.init, A.Literal) and n.symbol.kind == "local":
-            consts[id(n.symbol)] = n.init
-    if not consts:
-        return False
-    changed = False
-
-    def repl(name: A.Name) -> A.Expr | None:
-        nonlocal changed
-        if name.ref is not None and id(name.ref) in consts:
-            changed = True
-            lit = consts[id(name.ref)]
-            return A.Literal(lit.value, type=lit.type, rate=Rate.CONSTANT, span=name.span)
-        return None
-
-    _replace_names(body, repl)
-    return changed
+            sym = _root_symbol(n.target)
+            if sym is not None:
+                env.pop(id(sym), None)
+        elif isinstance(n, A.VarDecl) and n.symbol is not None:
+            env.pop(id(n.symbol), None)
 
 
 # ------------------------------------------------------------------ inlining

@@ -23,7 +23,9 @@ def expr_text(e: A.Expr, typed: bool = False) -> str:
             return f"({text})" if text.startswith("-") and prec else text
         if isinstance(e, A.Name):
             if typed and e.ref is not None:
-                return f"{e.id}:{e.type}@{e.ref.rate.name.lower()}"
+                if e.ref.kind in ("local", "outparam", "output"):  # rates of locals: opt-IR
+                    return f"{e.ref.name}:{e.type}"
+                return f"{e.ref.name}:{e.type}@{e.ref.rate.name.lower()}"
             return e.id
         if isinstance(e, A.Unary):
             inner = go(e.operand, 7)
