@@ -1,7 +1,8 @@
 """Tree-to-AST callbacks: the LALR parser runs them at each reduction, children in, node out.
 
 Constructs that parse but are not in the language (unbounded loops, assigning to a value,
-shader parameters without defaults) are reported here, to the sink set by ``reporting_to``.
+shader parameters without defaults, literals out of range) are reported here, to the sink
+set by ``reporting_to``.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from lark import Transformer
 from . import ast
 from .diagnostics import DiagnosticSink, Note, Span
 from .lexer import Pos, Tok, tok_span
+from .preprocess import show
 from .shader_kinds import SHADER_KINDS
 from .types import TYPE_NAMES
 
@@ -82,10 +84,21 @@ class Decls(list):
     """The VarDecls of one declaration statement (``float a = 1, b;``)."""
 
 
+INT_MAX = 2 ** 31 - 1
+_F32_OVERFLOW = 2.0 ** 128 - 2.0 ** 103  # from here on, rounding to float32 gives infinity
+_F32_ZERO = 2.0 ** -150  # up to here, rounding to float32 gives zero (ties go to even)
+
+
 class _Ctx:
     def __init__(self, sink: DiagnosticSink) -> None:
         self.sink = sink
         self.no_default: dict[int, Span] = {}  # id(ShaderParam) -> where its name is
+        self.int_min: dict[int, ast.Literal] = {}  # id -> 2147483648 not yet negated
+
+    def report_pending(self) -> None:
+        for lit in self.int_min.values():
+            _int_range_error(lit.span)
+        self.int_min.clear()
 
 
 _CTX: contextvars.ContextVar[_Ctx] = contextvars.ContextVar("beamsl_parse_ctx")
@@ -93,6 +106,11 @@ _CTX: contextvars.ContextVar[_Ctx] = contextvars.ContextVar("beamsl_parse_ctx")
 
 def _error(code: str, message: str, span: Span, notes: list[Note] | None = None) -> None:
     _CTX.get().sink.error(code, message, span, notes)
+
+
+def _int_range_error(span: Span) -> None:
+    _error("E008", "integer literal out of range for int (32-bit): ints run from "
+                   "-2147483648 to 2147483647", span)
 
 
 def _as_stmt(x: Any) -> ast.Stmt:
@@ -104,9 +122,11 @@ def _as_stmt(x: Any) -> ast.Stmt:
 @contextmanager
 def reporting_to(sink: DiagnosticSink) -> Iterator[None]:
     """Send the errors the callbacks find to ``sink`` while the block runs."""
-    token = _CTX.set(_Ctx(sink))
+    ctx = _Ctx(sink)
+    token = _CTX.set(ctx)
     try:
         yield
+        ctx.report_pending()
     finally:
         _CTX.reset(token)
 
@@ -122,10 +142,29 @@ class AstBuilder(Transformer):
         return ast.Name(c[0].value, span=tok_span(c[0]))
 
     def int_lit(self, c: list) -> ast.Expr:
-        return ast.Literal(int(c[0].value), span=tok_span(c[0]))
+        value = int(c[0].value)
+        lit = ast.Literal(value, span=tok_span(c[0]))
+        if value == INT_MAX + 1:  # fine as the operand of unary minus, an error otherwise
+            _CTX.get().int_min[id(lit)] = lit
+        elif value > INT_MAX:
+            _int_range_error(lit.span)
+            lit.value = 0
+        return lit
 
     def float_lit(self, c: list) -> ast.Expr:
-        return ast.Literal(float(c[0].value.rstrip("fF")), span=tok_span(c[0]))
+        text = c[0].value
+        value = float(text.rstrip("fF"))
+        lit = ast.Literal(value, span=tok_span(c[0]))
+        if value >= _F32_OVERFLOW:
+            _error("E007", f"float literal {show(text)} is too large for a float: the largest "
+                           "float (32-bit) is about 3.4028235e38", lit.span)
+            lit.value = 0.0
+        elif 0.0 < value <= _F32_ZERO:
+            _error("E009", f"float literal {show(text)} is too small for a float: it would round "
+                           "to 0 in 32 bits (the smallest positive float is about 1.4e-45); "
+                           "write 0.0 if zero is meant", lit.span)
+            lit.value = 0.0
+        return lit
 
     def string_lit(self, c: list) -> ast.Expr:
         return ast.Literal("".join(t.value for t in c), span=_span(c))
@@ -135,6 +174,8 @@ class AstBuilder(Transformer):
 
     def paren(self, c: list) -> ast.Expr:
         inner = c[1]
+        if _CTX.get().int_min.pop(id(inner), None) is not None:  # -(2147483648) is not INT_MIN
+            _int_range_error(inner.span)
         inner.span = _span(c)
         return inner
 
@@ -155,7 +196,10 @@ class AstBuilder(Transformer):
         return ast.Index(c[0], c[2], span=_span(c))
 
     def unop(self, c: list) -> ast.Expr:
-        return ast.Unary(c[0].value, c[1], span=_span(c))
+        operand = c[1]
+        if c[0].type == "MINUS" and _CTX.get().int_min.pop(id(operand), None) is not None:
+            return ast.Literal(-(INT_MAX + 1), span=_span(c))
+        return ast.Unary(c[0].value, operand, span=_span(c))
 
     def binop(self, c: list) -> ast.Expr:
         return ast.Binary(c[1].value, c[0], c[2], span=_span(c))

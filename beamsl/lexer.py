@@ -88,13 +88,15 @@ def _decode_string(raw: str) -> tuple[str, int] | tuple[None, int]:
 
 
 class Lexed:
-    """The lexer's result: the tokens, the brackets left open at the end, and the first
-    bracket nested more than MAX_NESTING deep (if any)."""
+    """The lexer's result: the tokens, the brackets left open at the end, the first
+    bracket nested more than MAX_NESTING deep (if any), and where each opening bracket that
+    has a matching closing one is closed (``closer_of``: id of the opener -> token index)."""
 
     def __init__(self) -> None:
         self.toks: list[Tok] = []
         self.unclosed: list[Tok] = []
         self.too_deep: Tok | None = None
+        self.closer_of: dict[int, int] = {}
 
 
 def _position(segs: tuple[Segment, ...], start: int, end: int) -> Pos:
@@ -120,6 +122,7 @@ def lex(pp: Preprocessed) -> Lexed:
     toks = out.toks
     add = toks.append
     brackets: list[Tok] = []
+    closer_of = out.closer_of
     keywords = KEYWORDS
     punct = PUNCT
     last_pos: Pos = (pp.files[0] if pp.files else "<string>", 1, 1, 1, 1)
@@ -159,6 +162,7 @@ def lex(pp: Preprocessed) -> Lexed:
                     want = CLOSERS[ty]
                     for k in range(len(brackets) - 1, -1, -1):
                         if brackets[k].type == want:
+                            closer_of[id(brackets[k])] = len(toks) - 1
                             del brackets[k:]
                             break
             else:
@@ -176,10 +180,7 @@ def _literal_token(kind: str | None, text: str, where: Pos, segs: tuple[Segment,
     if kind == "num":
         if _INT.fullmatch(text):
             return Tok("INT", text, where)
-        if _FLOAT.fullmatch(text):
-            if float(text.rstrip("fF")) == float("inf"):
-                return Tok("BAD", ("E007", f"float literal {show(text)} is too large for a float"),
-                           where)
+        if _FLOAT.fullmatch(text):  # its range is checked with the AST (E007, E009)
             return Tok("FLOAT", text, where)
         return Tok("BAD", ("E005", f"malformed number {show(text)}: numbers are decimal, like "
                                    "42, 0.5, .5, 1e-3 or 2.5f"), where)

@@ -30,9 +30,12 @@ ERROR_CODES: dict[str, str] = {
     "E004": "a character that cannot start a token",
     "E005": "malformed number",
     "E006": "unknown escape sequence in a string",
-    "E007": "float literal out of range",
+    "E007": "float literal too large for float32 (it would round to infinity)",
+    "E008": "integer literal out of range for int (32-bit); -2147483648 is allowed",
+    "E009": "nonzero float literal so small that it rounds to zero in float32",
     "E010": "syntax error",
-    "E011": "unexpected end of file",
+    "E011": "unexpected end of file (not reported when an unterminated comment or #if "
+            "already explains it)",
     "E012": "too many syntax errors: parsing stopped",
     "E013": "nesting too deep (more than 256 levels)",
     "E014": "unbounded loops (while, do, break, continue) are not in the language",
@@ -70,7 +73,7 @@ def parse_source(text: str, filename: str, sink: DiagnosticSink, *,
             sink.error("E013", f"nesting too deep: brackets may nest at most {MAX_NESTING} levels",
                        tok_span(lexed.too_deep))
         with reporting_to(sink):
-            items = RecoveringParser(lexed, sink).run()
+            items = RecoveringParser(lexed, sink, quiet_at_end=pp.cut_short).run()
         limit_nesting(items, sink, reported)
     except Exception as e:  # a bug here must still not show the user a traceback
         sink.error("E099", f"internal parser error ({type(e).__name__}: {e}); please report it",

@@ -2,6 +2,8 @@
 
 Recovery inserts one token, or skips tokens and pops parser states, until the next few
 tokens are accepted; a missing '}' before a new top-level item closes the open bodies.
+Skipping prefers a resume point that keeps the brackets the text still has open, so that
+a bad token inside an expression does not throw away the statement or block around it.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from . import ast
 from .ast_builder import Decls
 from .diagnostics import DiagnosticSink, Note, Span
 from .lalr_tables import lalr_tables
-from .lexer import OPENERS, Lexed, Tok, tok_span
+from .lexer import CLOSERS, OPENERS, Lexed, Tok, tok_span
 from .shader_kinds import SHADER_KINDS
 from .syntax_messages import BINARY_OPS, ENDS_EXPR, SPELLING, describe_expected, describe_found
 
@@ -21,6 +23,7 @@ MAX_SYNTAX_ERRORS = 20
 MAX_RECOVERIES = 200
 _WINDOW = 3  # tokens a recovery must let the parser accept
 _MAX_POP = 600  # parser states a recovery may pop (besides going back to the top level)
+_STAY_INSIDE = 16  # tokens past the first resume point to look for one that keeps brackets
 
 
 class _SyntaxError(Exception):
@@ -30,8 +33,11 @@ class _SyntaxError(Exception):
 class RecoveringParser:
     """Runs the LALR automaton over the tokens; reports and recovers from syntax errors."""
 
-    def __init__(self, lexed: Lexed, sink: DiagnosticSink) -> None:
+    def __init__(self, lexed: Lexed, sink: DiagnosticSink, *, quiet_at_end: bool = False) -> None:
+        """``quiet_at_end``: the text stops early for a reason already reported (an
+        unterminated comment or #if), so an unexpected end of file is not reported again."""
         self.toks = lexed.toks
+        self.quiet_at_end = quiet_at_end
         self.lexed = lexed
         self.sink = sink
         self.tables = lalr_tables()[1]
@@ -93,7 +99,8 @@ class RecoveringParser:
                     i = header
                     quiet_until = i + 3
                     continue
-                if tok.type == "BAD" or i >= quiet_until:
+                explained = tok.type == "$END" and self.quiet_at_end
+                if not explained and (tok.type == "BAD" or i >= quiet_until):
                     self._report(i, expected)
                 self.recoveries += 1
                 if self.reported >= MAX_SYNTAX_ERRORS or self.recoveries > MAX_RECOVERIES:
@@ -113,6 +120,9 @@ class RecoveringParser:
             self.sink.error(code, msg, tok_span(tok))
             return
         prev = self.toks[i - 1] if i > 0 else None
+        if tok.type in ("INC", "DEC"):
+            self.sink.error("E010", _incdec_message(tok, expected), tok_span(tok))
+            return
         if tok.type == "$END":
             if self.lexed.unclosed:
                 o = self.lexed.unclosed[-1]
@@ -139,7 +149,13 @@ class RecoveringParser:
 
     def _recover(self, i: int) -> int | None:
         """Insert one token, or skip tokens and pop states, so that parsing can go on;
-        returns the index of the token to continue with."""
+        returns the index of the token to continue with.
+
+        A skip to token j is *consistent* when the brackets left open on the parser's stack
+        are those the text still has open at j (see ``_KeptBrackets``).  The first consistent
+        resume point wins if there is one within _STAY_INSIDE tokens of the first resume
+        point of any kind; otherwise that first one does.
+        """
         toks, tables, stack = self.toks, self.tables, self.stack
         actions = tables.actions
         window = [t.type for t in toks[i:i + _WINDOW]]
@@ -150,21 +166,34 @@ class RecoveringParser:
                     return i
         lowest = max(1, len(stack) - _MAX_POP)
         depths = [*range(len(stack), lowest - 1, -1), *([1] if lowest > 1 else [])]
+        brackets = _KeptBrackets(self.values, self.lexed.closer_of)
+        first: tuple[int, int] | None = None
         for j in range(i, len(toks)):
+            if first is not None and j > first[0] + _STAY_INSIDE:
+                break
             t = toks[j].type
             if t == "BAD":
                 continue
-            la = [x.type for x in toks[j:j + _WINDOW]]
+            lo, hi = brackets.depth_range(j, len(stack))
+            la = _lookahead(toks, j)
             for depth in depths:
                 if j == i and depth == len(stack):
+                    continue
+                consistent = lo <= depth <= hi
+                if first is not None and not consistent:
                     continue
                 if t not in actions[stack[depth - 1]]:
                     continue
                 if tables.accepted(stack[:depth], la) == len(la):
-                    del stack[depth:]
-                    del self.values[depth - 1:]
-                    return j
-        return None
+                    if consistent:
+                        return self._resume(j, depth)
+                    first = (j, depth)
+        return self._resume(*first) if first is not None else None
+
+    def _resume(self, j: int, depth: int) -> int:
+        del self.stack[depth:]
+        del self.values[depth - 1:]
+        return j
 
     def _unclosed_before_item(self, i: int) -> int | None:
         """When a function, shader or const starts inside a body (a '}' is missing), close
@@ -229,3 +258,66 @@ class RecoveringParser:
             elif isinstance(v, list) and not isinstance(v, Decls):
                 todo.extend(reversed(v))
         return out
+
+
+def _lookahead(toks: list[Tok], j: int) -> list[str]:
+    """The types of the tokens a recovery resuming at ``j`` must be able to take: up to
+    _WINDOW of them, stopping before a bad token (which is reported on its own)."""
+    out: list[str] = []
+    for t in toks[j:j + _WINDOW]:
+        if t.type == "BAD":
+            break
+        out.append(t.type)
+    return out
+
+
+def _incdec_message(tok: Tok, expected: set[str]) -> str:
+    """Why '++' or '--' is out of place: they only make statements, never expressions."""
+    msg = (f"unexpected '{tok.value}': '++' and '--' only make statements (i++; or i--;), "
+           "they are not operators inside expressions")
+    if tok.type == "DEC" and "INT" in expected:  # where an operand goes, so '-' '-' was meant
+        msg += "; for a double negation write -(-x)"
+    return msg
+
+
+class _KeptBrackets:
+    """Which parser stack depths keep the brackets the text still has open at a token.
+
+    The brackets open on the value stack (not closed there) whose closing bracket comes at
+    or after the resume token must stay; those closed before it must go.  Brackets the text
+    never closes properly constrain nothing.
+    """
+
+    def __init__(self, values: list, closer_of: dict[int, int]) -> None:
+        open_at: list[int] = []
+        for k, v in enumerate(values):
+            if v.__class__ is not Tok:
+                continue
+            if v.type in OPENERS:
+                open_at.append(k)
+            elif v.type in CLOSERS:
+                want = CLOSERS[v.type]
+                for n in range(len(open_at) - 1, -1, -1):
+                    if values[open_at[n]].type == want:
+                        del open_at[n:]
+                        break
+        matched = sorted((closer_of[id(values[k])], k) for k in open_at
+                         if id(values[k]) in closer_of)
+        self.closes = [c for c, _ in matched]
+        self.at = [k for _, k in matched]
+        # lowest depth that keeps every bracket from the n-th (in closing order) on
+        self.lowest = [1] * (len(matched) + 1)
+        for n in range(len(matched) - 1, -1, -1):
+            self.lowest[n] = max(self.lowest[n + 1], self.at[n] + 2)
+        self.dropped = 0
+        self.highest: int | None = None
+
+    def depth_range(self, j: int, height: int) -> tuple[int, int]:
+        """The stack depths (lowest, highest) consistent with resuming at token ``j``;
+        ``j`` must not decrease from one call to the next."""
+        while self.dropped < len(self.closes) and self.closes[self.dropped] < j:
+            d = self.at[self.dropped] + 1
+            self.highest = d if self.highest is None else min(self.highest, d)
+            self.dropped += 1
+        hi = height if self.highest is None else min(self.highest, height)
+        return self.lowest[self.dropped], hi

@@ -69,11 +69,17 @@ class Segment(NamedTuple):
 
 @dataclass
 class Preprocessed:
-    """Preprocessed text as lines, each with the segments that map it to its sources."""
+    """Preprocessed text as lines, each with the segments that map it to its sources.
+
+    ``cut_short`` is set when the main file ends inside an unterminated comment or a skipped
+    ``#if`` block: the text stops early for a reason already reported, so the parser should
+    not report the end of file again.
+    """
 
     lines: list[str]
     maps: list[tuple[Segment, ...]]
     files: list[str]
+    cut_short: bool = False
 
     @property
     def text(self) -> str:
@@ -135,6 +141,7 @@ class _File:
     name: str
     lines: list[str]
     guard: str | None
+    ends_in_comment: bool
 
 
 @dataclass
@@ -150,8 +157,9 @@ class _IfError(Exception):
     pass
 
 
-def strip_comments(text: str, name: str, sink: DiagnosticSink) -> list[str]:
-    """The lines of ``text`` with comments blanked out; columns of the rest are kept."""
+def strip_comments(text: str, name: str, sink: DiagnosticSink) -> tuple[list[str], bool]:
+    """The lines of ``text`` with comments blanked out (columns of the rest are kept), and
+    whether the text ends inside an unterminated comment (reported as E002)."""
     lines = text.splitlines()
     out: list[str] = []
     open_at: tuple[int, int] | None = None
@@ -194,7 +202,7 @@ def strip_comments(text: str, name: str, sink: DiagnosticSink) -> list[str]:
         ln, col = open_at
         sink.error("E002", "unterminated comment: '/*' has no matching '*/'",
                    Span(name, ln, col, ln, col + 2))
-    return out
+    return out, open_at is not None
 
 
 def _include_guard(lines: list[str]) -> str | None:
@@ -276,6 +284,9 @@ class Preprocessor:
         self.maps: list[tuple[Segment, ...]] = []
         self.files: list[str] = []
         self.budget = MAX_EXPANSION_CHARS
+        self.main_key: str | None = None
+        self.dir_keys: dict[Path, str] = {}  # folder -> its resolved path, for de-duplication
+        self.cut_short = False
         self.includes = 0
         self._budget_reported = False
         self._depth_reported = False
@@ -290,6 +301,8 @@ class Preprocessor:
         """Preprocess the prelude files, then ``text`` (the contents of ``filename``)."""
         self.files.append(filename)
         main = self._make_file(_file_key(filename), filename, text)
+        self.main_key = main.key
+        self.cut_short = main.ends_in_comment
         for name in prelude:
             found = self._search(name, [self.stdlib_dir, *self.include_dirs])
             if found is None:
@@ -298,7 +311,7 @@ class Preprocessor:
                 continue
             self._include(found, None)
         self._process(main, None)
-        return Preprocessed(self.lines, self.maps, self.files)
+        return Preprocessed(self.lines, self.maps, self.files, self.cut_short)
 
     # ------------------------------------------------------------ files
 
@@ -307,10 +320,31 @@ class Preprocessor:
             self.sources.add(name, text)
         if name not in self.files:
             self.files.append(name)
-        lines = strip_comments(text, name, self.sink)
-        f = _File(key, name, lines, _include_guard(lines))
+        lines, ends_in_comment = strip_comments(text, name, self.sink)
+        f = _File(key, name, lines, _include_guard(lines), ends_in_comment)
         self.cache[key] = f
         return f
+
+    def _dir_key(self, d: Path) -> str:
+        key = self.dir_keys.get(d)
+        if key is None:
+            try:
+                key = str(d.resolve())
+            except (OSError, RuntimeError, ValueError):
+                key = str(d)
+            self.dir_keys[d] = key
+        return key
+
+    def _unique_dirs(self, dirs: Sequence[Path]) -> list[Path]:
+        """``dirs`` with each folder once (the first spelling, in order)."""
+        seen: set[str] = set()
+        out: list[Path] = []
+        for d in dirs:
+            key = self._dir_key(d)
+            if key not in seen:
+                seen.add(key)
+                out.append(d)
+        return out
 
     def _search(self, name: str, dirs: Sequence[Path]) -> Path | None:
         for d in dirs:
@@ -387,6 +421,8 @@ class Preprocessor:
         for c in reversed(conds):
             self.sink.error("E040", "unterminated conditional: no #endif before the end of "
                                     "the file", c.span)
+        if f.key == self.main_key and conds and not conds[-1].active:
+            self.cut_short = True
         self.stack.pop()
 
     def _emit(self, name: str, lineno: int, line: str) -> None:
@@ -595,11 +631,14 @@ class Preprocessor:
         fname = m.group(1) if quoted else m.group(2)
         at = text.find(fname, text.find("include") + 7)
         where = Span(f.name, span.line, at, span.line, at + len(fname) + 2) if at > 0 else span
-        dirs = ([Path(f.name).parent] if quoted else []) + self.include_dirs + [self.stdlib_dir]
+        dirs = self._unique_dirs(([Path(f.name).parent] if quoted else []) + self.include_dirs
+                                 + [self.stdlib_dir])
         found = self._search(fname, dirs)
         if found is None:
+            stdlib = self._dir_key(self.stdlib_dir)
+            shown = ["<stdlib>" if self._dir_key(d) == stdlib else str(d) for d in dirs]
             self.sink.error("E030", f"cannot find include file '{fname}'", where,
-                            [Note("searched: " + ", ".join(str(d) for d in dirs))])
+                            [Note("searched: " + ", ".join(shown))])
             return
         self._include(found, where)
 

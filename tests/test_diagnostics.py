@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 
 from beamsl.cli import main
-from beamsl.paths import STDLIB_DIR
 
 HERE = Path(__file__).resolve().parent / "diagnostics"
 CASES = sorted(p.name for p in HERE.iterdir() if (p / "input.bsl").exists())
@@ -26,11 +25,6 @@ REGEN = os.environ.get("BEAMSL_REGEN") == "1"
 def _args(case: Path) -> list[str]:
     f = case / "args.txt"
     return f.read_text().split() if f.exists() else []
-
-
-def _portable(text: str) -> str:
-    """The output with this checkout's stdlib path replaced (it appears in include notes)."""
-    return text.replace(str(STDLIB_DIR), "<stdlib>")
 
 
 def run_check(case: Path, extra: list[str] = ()) -> tuple[int, str, str]:
@@ -43,7 +37,7 @@ def run_check(case: Path, extra: list[str] = ()) -> tuple[int, str, str]:
             status = main(["check", *_args(case), *extra, "input.bsl"])
     finally:
         os.chdir(cwd)
-    return status, out.getvalue(), _portable(err.getvalue())
+    return status, out.getvalue(), err.getvalue()
 
 
 def test_enough_golden_cases() -> None:
@@ -71,7 +65,7 @@ def test_command_line_gives_the_same_text() -> None:
     proc = subprocess.run([sys.executable, "-m", "beamsl.cli", "check", "input.bsl"], cwd=case,
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 1
-    assert _portable(proc.stderr) == (case / "expected.txt").read_text()
+    assert proc.stderr == (case / "expected.txt").read_text()
 
 
 def test_json_diagnostics() -> None:

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -412,6 +413,155 @@ def test_syntax_errors_are_capped():
 def test_every_code_is_described():
     assert all(re.fullmatch(r"E0\d\d", c) for c in ERROR_CODES)
     assert all(ERROR_CODES[c] for c in ERROR_CODES)
+
+
+def test_unterminated_comment_is_the_only_error():
+    prog, sink = parse("shader t()\n{\n    /* x\n}")
+    assert codes(sink) == ["E002"]
+    assert (sink.items[0].span.line, sink.items[0].span.col) == (3, 5)
+    assert prog is not None and prog.shader is not None  # closed up, nothing reported twice
+
+
+def test_unterminated_skipped_if_is_the_only_error():
+    _, sink = parse("shader t() {\n  x = 1;\n#if 0\n  y = 2;\n}\n")
+    assert codes(sink) == ["E040"]
+
+
+def test_an_active_unterminated_if_still_reports_a_missing_brace():
+    _, sink = parse("shader t() {\n#if 1\n  x = 1;\n")
+    assert sorted(codes(sink)) == ["E011", "E040"]
+
+
+def test_comment_left_open_in_an_include_keeps_the_main_files_errors(tmp_path: Path):
+    (tmp_path / "lib.bsl").write_text("float f() { return 1; } /* never closed\n")
+    main = tmp_path / "m.bsl"
+    main.write_text('#include "lib.bsl"\nshader s() { x = 1;\n')
+    _, sink = parse(main.read_text(), include_dirs=[tmp_path])
+    assert sorted(codes(sink)) == ["E002", "E011"]
+
+
+DOUBLE_MINUS = ("shader s() { for (int i = 0; i < 3; i++) { c += color((--0.0)); }\n"
+                "    bool keep = true; }")
+
+
+def test_double_minus_is_one_local_error():
+    prog, sink = parse(DOUBLE_MINUS)
+    assert codes(sink) == ["E010"]
+    d = sink.items[0]
+    assert (d.span.line, d.span.col, d.span.end_col) == (1, 56, 58)
+    assert "'--'" in d.message and "-(-x)" in d.message
+    assert prog is not None
+    loop, keep = prog.shader.body.body
+    assert sx(loop) == ("(for (decl int i 0) (< i 3) (+= i 1) "
+                        "{(+= c (color! 0.0))})")
+    assert sx(keep) == "(decl bool keep True)"
+
+
+@pytest.mark.parametrize("stmt, op, negation", [
+    ("x = y--;", "--", False), ("x = ++y;", "++", False), ("x = f(a, ++b);", "++", False),
+    ("x = 1 - --a;", "--", True), ("x = c[++i];", "++", False),
+])
+def test_increments_inside_expressions_are_one_error(stmt: str, op: str, negation: bool):
+    head = "shader s() { if (a) { "
+    prog, sink = parse(head + stmt + " z = 2; } w = 3; }")
+    assert codes(sink) == ["E010"]
+    d = sink.items[0]
+    assert d.span.col == len(head) + stmt.index(op) + 1 and d.span.end_col == d.span.col + 2
+    assert d.message.startswith(f"unexpected '{op}'") and "only make statements" in d.message
+    assert ("-(-x)" in d.message) == negation
+    (if_stmt, last) = prog.shader.body.body
+    assert sx(if_stmt.then.body[-1]) == "(= z 2)" and sx(last) == "(= w 3)"
+
+
+@pytest.mark.parametrize("bad", ["@", ", ,", "if", "]", "= 2"])
+def test_an_error_in_a_nested_call_keeps_the_loop_and_what_follows(bad: str):
+    prog, sink = parse("shader s() {\n  for (int i = 0; i < 3; i += 1) {\n"
+                       "    c += f(g((1 " + bad + " 2)), 3);\n    d = 4;\n  }\n"
+                       "  float keep = 5;\n}\n")
+    assert len(sink.items) == 1 and sink.items[0].span.line == 3
+    loop, keep = prog.shader.body.body
+    assert isinstance(loop, ast.For) and sx(loop.body.body[-1]) == "(= d 4)"
+    assert sx(keep) == "(decl float keep 5)"
+
+
+# ---------------------------------------------------------------- literal ranges
+
+INT_MIN = -(2 ** 31)
+
+
+@pytest.mark.parametrize("src, col", [
+    ("99999999999", 18), ("2147483648", 18), ("4294967296", 18), ("+2147483648", 19),
+    ("-(2147483648)", 20), ("1 - 2147483648", 22), ("-2147483648 ^ 2", 19),
+    ("-2147483649", 19), ("f(2147483648)", 20),
+])
+def test_integer_literals_beyond_32_bits_are_errors(src: str, col: int):
+    prog, sink = parse("shader s() { x = " + src + "; y = 1; }")
+    assert codes(sink) == ["E008"]
+    d = sink.items[0]
+    assert d.message.startswith("integer literal out of range for int (32-bit)")
+    assert (d.span.line, d.span.col) == (1, col)
+    assert prog is not None and sx(prog.shader.body.body[-1]) == "(= y 1)"  # no cascade
+
+
+@pytest.mark.parametrize("src, shape", [
+    ("-2147483648", f"{INT_MIN}"), ("- 2147483648", f"{INT_MIN}"),
+    ("x - -2147483648", f"(- x {INT_MIN})"), ("-2147483648 + 1", f"(+ {INT_MIN} 1)"),
+    ("- -2147483648", f"(- {INT_MIN})"), ("2147483647", "2147483647"), ("-1", "(- 1)"),
+])
+def test_int_min_is_unary_minus_on_2147483648(src: str, shape: str):
+    assert expr(src) == shape
+
+
+def test_int_min_in_constants_and_defaults():
+    prog = ok("const int LO = -2147483648;\n"
+              "shader s(int k = -2147483648 [[ int lo = -2147483648 ]]) { }")
+    const, shader = prog.items
+    assert const.value_expr.value == INT_MIN
+    (k,) = shader.params
+    assert k.default.value == INT_MIN and k.metadata[0].value_expr.value == INT_MIN
+    assert (k.default.span.col, k.default.span.end_col) == (18, 29)
+
+
+F32_OVERFLOW = 2.0 ** 128 - 2.0 ** 103
+F32_ZERO = 2.0 ** -150
+
+
+def _f32_fate(text: str) -> str | None:
+    """What numpy's own rounding to float32 makes of a literal: E007 (infinity),
+    E009 (zero from a nonzero value) or None (a finite float)."""
+    with np.errstate(over="ignore", under="ignore"):
+        x = float(text.rstrip("fF"))
+        y = np.float32(x)
+    if np.isinf(y):
+        return "E007"
+    if y == 0 and x != 0:
+        return "E009"
+    return None
+
+
+_EDGES = [repr(v) for t in (F32_OVERFLOW, F32_ZERO)
+          for v in (float(np.nextafter(t, 0)), t, float(np.nextafter(t, np.inf)))]
+
+
+@pytest.mark.parametrize("text", [
+    "1e39", "1e39f", "1e999", "3.4028234663852886e38", "3.40282347e38", "3.4028236e38",
+    "340282356779733661637539395458142568448.0", "1e-50", "1e-45", "7e-46", "7.1e-46",
+    "1.17549435e-38", "0.0", "0e99", "1.5f", *_EDGES,
+])
+def test_float_literals_must_fit_a_float32(text: str):
+    want = _f32_fate(text)
+    prog, sink = parse("shader s() { radiance = color(" + text + "); y = 1; }")
+    assert codes(sink) == ([want] if want else [])
+    if want:
+        d = sink.items[0]
+        assert (d.span.col, d.span.end_col) == (31, 31 + len(text))
+        assert ("too large" if want == "E007" else "round to 0 in 32 bits") in d.message
+    assert prog is not None and sx(prog.shader.body.body[-1]) == "(= y 1)"
+
+
+def test_float_range_edges_straddle_both_limits():
+    # the literals next to each limit go both ways, so the test above checks the exact edges
+    assert [_f32_fate(t) for t in _EDGES] == [None, "E007", "E007", "E009", "E009", None]
 
 
 # ---------------------------------------------------------------- hostile input

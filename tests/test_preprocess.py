@@ -45,6 +45,23 @@ def test_unterminated_comment_is_reported_at_its_start():
     assert words(p) == ["x", "=", "1;", "y"]
 
 
+@pytest.mark.parametrize("text, cut", [
+    ("x\n/* open\ny\n", True), ("x /* closed */ y\n", False), ("#if 0\nx\n", True),
+    ("#if 1\nx\n", False), ("#if 1\n#if 0\nx\n#endif\n", False),
+    ("#if 1\n#ifdef NOPE\nx\n", True), ("#if 0\n#else\nx\n", False), ("x\n", False),
+])
+def test_text_cut_short_by_an_open_comment_or_a_skipped_if(text: str, cut: bool):
+    p, sink = pp(text)
+    assert p.cut_short is cut
+    assert bool(sink.items) is (cut or text.count("#if") > text.count("#endif"))
+
+
+def test_an_open_comment_in_an_include_does_not_cut_the_main_file(tmp_path: Path):
+    (tmp_path / "lib.bsl").write_text("a /* open\n")
+    p, sink = pp('#include "lib.bsl"\nb\n', include_dirs=[tmp_path])
+    assert codes(sink) == ["E002"] and not p.cut_short and words(p) == ["a", "b"]
+
+
 # ---------------------------------------------------------------- macros
 
 def test_object_and_function_macros():
@@ -192,7 +209,19 @@ def test_missing_include_names_the_search_path(tree: Path):
     assert codes(sink) == ["E030"]
     d = sink.items[0]
     assert (d.span.line, d.span.col, d.span.end_col) == (2, 12, 22)  # the quoted name
-    assert str(tree / "inc") in d.notes[0].message and str(tree / "std") in d.notes[0].message
+    assert d.notes[0].message == f"searched: {tree / 'proj'}, {tree / 'inc'}, <stdlib>"
+
+
+def test_search_path_lists_each_folder_once(tree: Path):
+    sink = DiagnosticSink()
+    proj = tree / "proj"
+    preprocess('#include "nope.bsl"\n#include <nope.bsl>\n', str(proj / "m.bsl"), sink,
+               include_dirs=[proj, tree / "inc", proj / ".." / "inc", tree / "std", proj],
+               stdlib_dir=tree / "std")
+    assert codes(sink) == ["E030", "E030"]
+    quoted, angled = (d.notes[0].message for d in sink.items)
+    assert quoted == f"searched: {proj}, {tree / 'inc'}, <stdlib>"
+    assert angled == f"searched: {proj}, {tree / 'inc'}, <stdlib>"
 
 
 def test_include_cycle_lists_the_chain(tree: Path):
