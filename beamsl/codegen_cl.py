@@ -60,7 +60,7 @@ def flit(x: float) -> str:
 class CodeGen:
     SAMPLE_GLOBALS = {"u": "s_u", "v": "g_v", "z": "s.z", "theta": "s.theta",
                       "cos_theta": "s.cos_theta", "sin_theta": "s.sin_theta",
-                      "inv_sin_theta": "s.inv_sin_theta"}
+                      "inv_sin_theta": "s.inv_sin_theta", "chord": "s.chord"}
 
     def __init__(self, body: A.Block, shader: A.ShaderDecl, kind: ShaderKind,
                  texture_index: dict[str, tuple[int, int, int]] | None = None) -> None:

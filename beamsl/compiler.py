@@ -16,7 +16,7 @@ from .fold import FoldError, fold
 from .kernel import KernelSource, generate
 from .optimise import PASSES, Specialisation, optimise
 from .paths import STDLIB_DIR
-from .shader_kinds import SHADER_KINDS
+from .shader_kinds import KERNEL_MODELS, SHADER_KINDS
 from .types import Type
 
 
@@ -109,7 +109,8 @@ class Shader:
         options = options or RenderOptions()
         spec = specialisation(self, resolve_params(self, params), medium or Medium(), options)
         return self.kernel(spec, lanes=options.lanes, tile=options.tile,
-                           all_pairs=not options.binning).source
+                           all_pairs=not options.binning,
+                           kernel_model=KERNEL_MODELS[options.kernel]).source
 
     def optimised_body(self, spec: Specialisation | None,
                        passes: tuple[str, ...] = PASSES) -> A.Block:
@@ -117,17 +118,17 @@ class Shader:
 
     def kernel(self, spec: Specialisation | None, *, lanes: int = 16, tile: int = 16,
                passes: tuple[str, ...] = PASSES, all_pairs: bool = False,
-               debug_nan: bool = False) -> KernelSource:
+               debug_nan: bool = False, kernel_model: int = 1) -> KernelSource:
         """Generated OpenCL for this shader under ``spec``; cached by content."""
         key = hashlib.sha256(repr((self.source_hash, _spec_key(spec), lanes, tile, passes,
-                                   all_pairs, debug_nan)).encode()).hexdigest()
+                                   all_pairs, debug_nan, kernel_model)).encode()).hexdigest()
         ks = self._kernels.get(key)
         if ks is None:
             body = self.optimised_body(spec, tuple(p for p in passes if p != "noop") +
                                        (() if "inline" in passes else ("inline",)))
             ks = generate(body, self.decl, self.result.kind, lanes=lanes, tile=tile,
                           writes_radiance=self.result.writes_radiance, all_pairs=all_pairs,
-                          debug_nan=debug_nan)
+                          debug_nan=debug_nan, kernel_model=kernel_model)
             self._kernels[key] = ks
         return ks
 

@@ -28,7 +28,7 @@ from .render import (RenderOptions, RenderResult, render, resolve_params, resolv
 from .types import Type
 
 _FLOATS = (Type.FLOAT, Type.COLOR, Type.VECTOR)
-_SAMPLE_NAMES = ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta")
+_SAMPLE_NAMES = ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord")
 
 
 @dataclass
@@ -115,7 +115,8 @@ def _sample_env(shader: Shader, seg: Segments, camera: Camera, medium: Medium,
     cam = np.asarray(camera.position, dtype=np.float64)
     a = camera.ray_directions()[y, x]
     tmax = camera.ray_tmax()[y, x]
-    smp = beam_samples(a, tmax, seg.start[i], seg.direction[i], seg.length[i], seg.radius[i])
+    smp = beam_samples(a, tmax, seg.start[i], seg.direction[i], seg.length[i], seg.radius[i],
+                       kernel=options.kernel)
     env: dict[str, Any] = dict(scene_globals(medium, options))
     for name in _SAMPLE_NAMES:
         env[name] = smp[name].reshape(1)
@@ -127,7 +128,7 @@ def _sample_env(shader: Shader, seg: Segments, camera: Camera, medium: Medium,
     env["radius"] = seg.radius[i].reshape(1)
     env["length"] = seg.total_length[i].reshape(1)
     env["beam_dir"] = seg.direction[i].reshape(3, 1)
-    env["beam_start"] = (seg.start[i] + cam).reshape(3, 1)
+    env["beam_start"] = (seg.beam_start[i] + cam).reshape(3, 1)
     for p in shader.decl.params:
         if not p.is_attribute:
             continue

@@ -33,7 +33,7 @@ class KernelSource:
 
 def generate(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: int = 16,
              tile: int = 16, writes_radiance: bool = False, all_pairs: bool = False,
-             debug_nan: bool = False) -> KernelSource:
+             debug_nan: bool = False, kernel_model: int = 1) -> KernelSource:
     """OpenCL C source for ``body`` (optimised, inlined) inside the beam loop."""
     if tile % lanes:
         raise ValueError("tile size must be a multiple of the lane count")
@@ -136,8 +136,8 @@ __kernel void bsl_render(
     {loop_head}
 {loads}
         const int b_id = beam_ids[b];
-        const BslSample s = bsl_beam_sample(ax, ay, az, tmax, b_sx, b_sy, b_sz, b_dx, b_dy,
-                                            b_dz, b_len, b_r);
+        const BslSample s = bsl_beam_sample_k(ax, ay, az, tmax, b_sx, b_sy, b_sz, b_dx, b_dy,
+                                              b_dz, b_len, b_r, {kernel_model});
         if (!BSL_ANY(s.hit)) continue;
 {attr_src}
         const vfloat s_u = s.u;

@@ -36,13 +36,14 @@ def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     for p0 in range(0, npix if nseg else 0, step):
         p1 = min(npix, p0 + step)
         smp = beam_samples(dirs[p0:p1, None, :], tmax[p0:p1, None], seg.start[None],
-                           seg.direction[None], seg.length[None], seg.radius[None])
+                           seg.direction[None], seg.length[None], seg.radius[None],
+                           kernel=options.kernel)
         pi, si = np.nonzero(smp["hit"])
         if pi.size == 0:
             continue
         hits += pi.size
         env: dict[str, Any] = dict(scene)
-        for name in ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta"):
+        for name in ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord"):
             env[name] = smp[name][pi, si]
         env["v"] = smp["v"][pi, si] + seg.v0[si]
         env["P"] = (smp["p"][pi, si] + cam).T

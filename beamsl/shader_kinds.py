@@ -59,7 +59,10 @@ BEAM_GLOBALS: tuple[GlobalVar, ...] = (
     GlobalVar("cos_theta", F, S, "cos(theta)"),
     GlobalVar("sin_theta", F, S, "sin(theta), >= 0"),
     GlobalVar("inv_sin_theta", F, S,
-              "the bounded 1/sin(theta) of Equation 3: ray length inside the beam over 2*radius"),
+              "1/sin(theta) of Equation 3; where the beam's chord is clipped (beam ends, eye "
+              "inside, near-parallel) the exact chord integral of the kernel over k(u)"),
+    GlobalVar("chord", F, S,
+              "half the clipped chord's effective length (0 where Equation 3 applies as is)"),
     GlobalVar("P", VEC, S, "world position of the sample"),
     GlobalVar("I", VEC, S, "unit direction of the camera ray (eye towards the sample)"),
     GlobalVar("beamID", I, B, "the beam's integer id"),

@@ -2,7 +2,10 @@
  * is the float64 reference).  Rays vary per lane; the beam segment is scalar.
  *
  * bsl_beam_prepare() holds everything that depends on the segment alone, so a kernel that
- * loops over beams can compute it once per beam; bsl_beam_sample() does both steps.
+ * loops over beams can compute it once per beam; bsl_beam_sample_k() does both steps.
+ * kernel_model (0 box, 1 Epanechnikov) picks the tube whose chord integral becomes
+ * inv_sin_theta where the chord is clipped; call sites pass a compile-time constant.
+ * bsl_beam_sample() and bsl_beam_sample_prepared() are the Epanechnikov forms.
  * Branch-free in the lanes.  Lanes where hit is false hold finite values of no meaning.
  * v excludes a curved segment's v0 (the caller adds it).
  */
@@ -15,7 +18,7 @@
 #define BSL_T_BIG 1e30f     /* stands for an unbounded interval end; stays finite */
 
 typedef struct {
-    vfloat u, v, z, theta, cos_theta, sin_theta, inv_sin_theta, px, py, pz;
+    vfloat u, v, z, theta, cos_theta, sin_theta, inv_sin_theta, chord, px, py, pz;
     vint hit;
 } BslSample;
 
@@ -23,11 +26,15 @@ typedef struct {
     float wx, wy, wz;    /* segment start relative to the camera */
     float dx, dy, dz;    /* unit direction */
     float len, radius;
-    float mx, my, mz;    /* cross(w, d) */
+    float mx, my, mz;    /* cross(w, d): the line's moment about the eye */
+    float mlen;          /* |m|: the distance of the line from the eye */
     float dw;            /* dot(d, w) */
-    float inv2r;         /* 1 / (2 radius) */
+    float inv_r;         /* 1 / radius */
     float perp0, perp1;  /* beam extent for rays perpendicular to the beam */
 } BslBeam;
+
+#define BSL_ATANC_SERIES 1e-3f /* below it atan(y)/y is 1 - y^2/3 to float32 rounding */
+#define BSL_TINY 1e-30f
 
 BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx, float dy, float dz,
                          float len, float radius)
@@ -39,8 +46,9 @@ BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx, float dy, float
     b.mx = wy * dz - wz * dy;
     b.my = wz * dx - wx * dz;
     b.mz = wx * dy - wy * dx;
+    b.mlen = sqrt(b.mx * b.mx + b.my * b.my + b.mz * b.mz);
     b.dw = dx * wx + dy * wy + dz * wz;
-    b.inv2r = 0.5f / radius;
+    b.inv_r = 1.0f / radius;
     /* a zero-length segment has no extent, even for a ray lying in its end plane */
     int inside = (-b.dw >= 0.0f) && (-b.dw <= len) && (len > 0.0f);
     b.perp0 = inside ? -BSL_T_BIG : BSL_T_BIG;
@@ -48,7 +56,36 @@ BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx, float dy, float
     return b;
 }
 
-BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b)
+/* The mean over [x0, x1] (inside [-1, 1], the full tube chord) of the tube density across
+ * the chord: 1 / sqrt(1 - x^2) for the box kernel, 2 sqrt(1 - x^2) for Epanechnikov.
+ * dx = x1 - x0 comes from the interval's length, never from subtracting x0 and x1 (their
+ * absolute errors can dwarf dx for near-parallel pairs); see tube_chord_mean in
+ * beamsl/geometry.py for the derivation.  One arctangent, of a ratio in [0, 1]. */
+vfloat bsl_tube_chord_mean(vfloat x0, vfloat x1, vfloat dx, int kernel_model)
+{
+    vfloat c0 = sqrt(fmax((1.0f - x0) * (1.0f + x0), VF(0.0f)));
+    vfloat c1 = sqrt(fmax((1.0f - x1) * (1.0f + x1), VF(0.0f)));
+    vfloat csum = c0 + c1;
+    vfloat floor_ = sqrt(dx * (2.0f - fmin(dx, VF(2.0f))));
+    vfloat den = fmax(fmax(csum, floor_), VF(BSL_TINY));
+    vfloat sx = x0 + x1;
+    vfloat ratio = 0.5f * csum + sx * sx / (2.0f * den);       /* sin(dphi) / dx */
+    vfloat opc = fmax(1.0f + c0 * c1 + x0 * x1, VF(0.0f));     /* 1 + cos(dphi) */
+    vfloat sd = ratio * dx;                                     /* sin(dphi) */
+    vint acute = opc > sd;                                      /* dphi < pi / 2 */
+    vfloat z = fmin(sd, opc) / fmax(fmax(sd, opc), VF(BSL_TINY));
+    vfloat at = atan(z);
+    vfloat atanc = select(at / select(VF(1.0f), z, z > 0.0f), 1.0f - z * z * (1.0f / 3.0f),
+                          z < BSL_ATANC_SERIES);
+    vfloat dphi = select((M_PI_F - 2.0f * at) / fmax(dx, VF(BSL_TINY)),
+                         2.0f * ratio / select(VF(1.0f), opc, acute) * atanc, acute);
+    if (kernel_model == 0)
+        return dphi;
+    return (c0 * c1 - x0 * x1) * ratio + dphi;
+}
+
+BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b,
+                                     int kernel_model)
 {
     BslSample s;
     vfloat cos_ad = ax * b.dx + ay * b.dy + az * b.dz;
@@ -64,8 +101,16 @@ BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
     /* the floor keeps sin_t = sin2 * inv_s finite and exact down to sin_t ~ 3e-19 */
     vfloat inv_s = rsqrt(fmax(sin2, VF(BSL_SIN2_FLOOR)));
     vfloat sin_t = sin2 * inv_s;
-    vfloat tstar = (b.mx * cx + b.my * cy + b.mz * cz) * (inv_s * inv_s);
-    vfloat h = b.radius * inv_s;
+    vfloat tstar = select(VF(0.0f), (b.mx * cx + b.my * cy + b.mz * cz) * (inv_s * inv_s),
+                          has_k);
+    /* closest approach |a.m| / sin = |e.m| / sin (no cancellation when a ~ d); parallel
+     * lines: their distance |m| */
+    vfloat u = select(VF(b.mlen), fabs(ex * b.mx + ey * b.my + ez * b.mz) * inv_s, has_k);
+    vfloat q = u * b.inv_r;
+    vfloat an2 = (1.0f - q) * (1.0f + q);
+    vint in_tube = an2 > 0.0f;
+    vfloat an = sqrt(fmax(an2, VF(0.0f)));       /* a / r, a = sqrt(r^2 - u^2) */
+    vfloat h = (b.radius * an) * inv_s;
     vfloat k0 = select(VF(-BSL_T_BIG), tstar - h, has_k);
     vfloat k1 = select(VF(BSL_T_BIG), tstar + h, has_k);
 
@@ -78,40 +123,66 @@ BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
 
     vfloat t0 = fmax(fmax(k0, a0), VF(0.0f));
     vfloat t1 = fmin(fmin(k1, a1), tmax);
-    vint valid = (t1 > t0) & (t1 < BSL_T_BIG);
-    vint kin = (t0 == k0) & (t1 == k1);
-    /* both ends on the end planes: the chord is L / |cos| (t1 - t0 would cancel digits
+    vint valid = (t1 > t0) & (t1 < BSL_T_BIG) & in_tube;
+    vint unclipped = (t0 == k0) & (t1 == k1);
+    /* both ends on the end planes: the interval is L / |cos| (t1 - t0 would cancel digits
      * for a beam much shorter than its distance from the eye) */
     vint ext = (t0 == a0) & (t1 == a1) & has_a;
     t0 = select(VF(0.0f), t0, valid);
     t1 = select(VF(0.0f), t1, valid);
-    vfloat tc = select(0.5f * (t0 + t1), tstar, kin);
+    vfloat tc = select(0.5f * (t0 + t1), tstar, unclipped);
+    vfloat span = select(t1 - t0, b.len * fabs(inv_c), ext);
+
+    s.inv_sin_theta = inv_s;
+    s.chord = VF(0.0f);
+    if (BSL_ANY(valid & BSL_NOT(unclipped))) {
+        /* the clipped chord: the tube density's integral over [t0, t1] over k(u), in
+         * units of r so that nothing overflows for tiny radii */
+        vfloat an_v = select(VF(1.0f), an, valid);
+        vfloat sr = span * b.inv_r;
+        vfloat xs = select(VF(0.0f), sin_t / an_v, has_k);
+        vfloat x0 = select(clamp((t0 - tstar) * b.inv_r * xs, -1.0f, 1.0f), VF(-1.0f),
+                           t0 == k0);
+        vfloat x1 = select(clamp((t1 - tstar) * b.inv_r * xs, -1.0f, 1.0f), VF(1.0f),
+                           t1 == k1);
+        vfloat mean = bsl_tube_chord_mean(x0, x1, sr * xs, kernel_model);
+        s.inv_sin_theta = select(sr / an_v * mean * M_1_PI_F, inv_s, unclipped);
+        s.chord = select(0.5f * span, VF(0.0f), unclipped);
+    }
 
     s.px = tc * ax;
     s.py = tc * ay;
     s.pz = tc * az;
     vfloat sa = tc * cos_ad - b.dw;
-    vfloat qx = s.px - b.wx - sa * b.dx;
-    vfloat qy = s.py - b.wy - sa * b.dy;
-    vfloat qz = s.pz - b.wz - sa * b.dz;
-    s.u = sqrt(qx * qx + qy * qy + qz * qz);
+    s.u = u;
     s.v = clamp(sa, 0.0f, b.len);
     s.z = tc;
     s.cos_theta = -cos_ad;
     s.sin_theta = sin_t;
-    vfloat chord = select(t1 - t0, b.len * fabs(inv_c), ext);
-    s.inv_sin_theta = select(chord * b.inv2r, inv_s, kin);
     s.theta = atan2(sin_t, -cos_ad);
-    s.hit = valid & (s.u < b.radius);
+    s.hit = valid;
     return s;
+}
+
+BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b)
+{
+    return bsl_beam_sample_prepared_k(ax, ay, az, tmax, b, 1);
+}
+
+BslSample bsl_beam_sample_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
+                            float wx, float wy, float wz, float dx, float dy, float dz,
+                            float len, float radius, int kernel_model)
+{
+    return bsl_beam_sample_prepared_k(ax, ay, az, tmax,
+                                      bsl_beam_prepare(wx, wy, wz, dx, dy, dz, len, radius),
+                                      kernel_model);
 }
 
 BslSample bsl_beam_sample(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
                           float wx, float wy, float wz, float dx, float dy, float dz,
                           float len, float radius)
 {
-    return bsl_beam_sample_prepared(ax, ay, az, tmax,
-                                    bsl_beam_prepare(wx, wy, wz, dx, dy, dz, len, radius));
+    return bsl_beam_sample_k(ax, ay, az, tmax, wx, wy, wz, dx, dy, dz, len, radius, 1);
 }
 
 #endif

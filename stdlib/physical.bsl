@@ -14,12 +14,29 @@ color physical_fb()
     return exp(-sigma_t * v);
 }
 
-color physical_fe()
+// exp(-s z) averaged over a clipped chord, along which z + v grows with slope
+// (1 - cos_theta): exp(-s z) sinh(x)/x with x = s (1 - cos_theta) chord, written with exps
+// of sums so it stays finite where sinh alone would overflow.
+float chord_transmittance(float s, float zc, float x)
 {
-    return exp(-sigma_t * z);
+    return x < 1e-3 ? exp(-s * zc) * (1.0 + x * x / 6.0)
+                    : (exp(x - s * zc) - exp(-x - s * zc)) / (2.0 * x);
 }
 
-// inv_sin_theta is the bounded 1/sin(theta) of docs/geometry.md.
+// chord is 0 wherever Equation 3 applies as it stands (docs/geometry.md).
+color physical_fe()
+{
+    color t = exp(-sigma_t * z);
+    if (chord > 0.0) {
+        float k = (1.0 - cos_theta) * chord;
+        t = color(chord_transmittance(sigma_t.r, z, sigma_t.r * k),
+                  chord_transmittance(sigma_t.g, z, sigma_t.g * k),
+                  chord_transmittance(sigma_t.b, z, sigma_t.b * k));
+    }
+    return t;
+}
+
+// inv_sin_theta is Equation 3's 1/sin(theta), made exact for clipped chords (docs/geometry.md).
 color physical_ff()
 {
     return sigma_s * phase(cos_theta) * inv_sin_theta;

@@ -46,32 +46,36 @@ def _signed(x: float | None) -> str:
 def case_table() -> str:
     """The case table, measuring every case (both backends)."""
     head = ("| case | group | scene | policy | exact answer | kernel tol | kernel vs interp "
-            "| interp vs exact (tol) | kernel vs exact | energy bias |\n"
-            "|---|---|---|---|---|---|---|---|---|---|\n")
+            "| interp vs exact (tol) | kernel vs exact | energy bias "
+            "| sample vs exact (tol) | geometry vs exact |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     rows = []
     for c in nc.CASES:
         m = nc.measure(c)
         exact = c.exact_label or "-"
         ie = "-" if m.interp_exact is None else f"{_num(m.interp_exact)} ({_num(c.exact_tol)})"
+        se = "-" if m.sample_exact is None else f"{_num(m.sample_exact)} ({_num(c.sample_tol)})"
         rows.append(f"| `{c.name}` | {c.group} | {c.what} | {c.policy} | {exact} | "
                     f"{_num(c.kernel_tol)} | {_num(m.kernel_interp)} | {ie} | "
-                    f"{_num(m.kernel_exact)} | {_signed(m.energy_bias)} |")
+                    f"{_num(m.kernel_exact)} | {_signed(m.energy_bias)} | {se} | "
+                    f"{_num(m.geometry_exact)} |")
     return head + "\n".join(rows) + "\n"
 
 
 def bias_table() -> str:
     """The 1/sin(theta) table (one 1x1 render per kernel, backend and angle)."""
-    head = ("| theta (rad) | 1/sin(theta) | windowed inv_sin_theta | Eq. 3 unbounded / exact "
-            "(Epan.) | windowed / exact (Epan.) | windowed / exact (box) | kernel vs interp |\n"
-            "|---|---|---|---|---|---|---|\n")
+    head = ("| theta (rad) | 1/sin(theta) | inv_sin_theta (Epan.) | inv_sin_theta (box) "
+            "| Eq. 3 unbounded / exact (Epan.) | render / exact (Epan.) "
+            "| sample / exact (Epan.) | sample / exact (box) | kernel vs interp |\n"
+            "|---|---|---|---|---|---|---|---|---|\n")
     rows = []
     for a in nc.BIAS_ANGLES:
         r = nc.bias_row(a)
         inv = "inf" if math.isinf(r.inv_sin) else f"{r.inv_sin:.4g}"
-        rows.append(f"| {a:.3g} | {inv} | {r.windowed:.4g} | "
-                    f"{'inf' if math.isinf(r.eq3_over_exact) else f'{r.eq3_over_exact:.4g}'} | "
-                    f"{r.epa_over_exact:.4f} | {r.box_over_exact:.4f} | "
-                    f"{_num(r.kernel_vs_interp)} |")
+        eq3 = "inf" if math.isinf(r.eq3_over_exact) else f"{r.eq3_over_exact:.4g}"
+        rows.append(f"| {a:.3g} | {inv} | {r.inv_sin_epa:.4g} | {r.inv_sin_box:.4g} | {eq3} | "
+                    f"{r.render_over_exact:.6f} | {r.epa_over_exact:.6f} | "
+                    f"{r.box_over_exact:.6f} | {_num(r.kernel_vs_interp)} |")
     return head + "\n".join(rows) + "\n"
 
 

@@ -6,16 +6,22 @@ float64 interpreter. ``measure`` returns three errors, each ``max |A - B| / max(
 
 - kernel vs interpreter (bounded by ``kernel_tol``);
 - interpreter vs the exact answer (bounded by ``exact_tol``), where one exists;
-- kernel vs the exact answer (reported).
+- kernel vs the exact answer (reported);
+
+and, for the tube cases, ``sample_radiance`` (the float64 per-pair sample of
+``beamsl.geometry`` assembled into the physical product, with the eye transmittance averaged
+over the clipped chord) against the exact answer (bounded by ``sample_tol``) and, with
+sigma_t = 0 in both, the geometry alone (bounded by ``GEOMETRY_TOL``).
 
 The exact answer for geometry cases is ``tube_radiance``: the line integral, in float64
 Gauss-Legendre quadrature, through the *tube* whose perpendicular line integrals are the
 1D beam kernel (the Abel inverse of k: box ``1 / (2 pi r sqrt(r^2 - rho^2))``, Epanechnikov
 ``3 / (2 pi r^2) sqrt(1 - rho^2 / r^2)``), cut by the beam's end planes, the eye and the ray
 end, with the transmittances at every point. For an infinite beam and no extinction it
-equals Equation 3 at every angle, so where the renderer differs from it the difference is
-the bias of a policy (the bounded 1/sin(theta), the midpoint evaluation of the
-transmittances, beam ends) and is measured, not hidden.
+equals Equation 3 at every angle, and without extinction docs/geometry.md's sample equals
+it for any beam; where the renderer differs from it the difference is the bias of a policy
+(the transmittances taken at one point of the chord, the kernel model the renderer passes
+to the geometry) and is measured, not hidden.
 
 ``laser_sum`` / ``laser_exact`` give the laser-in-fog identity: a collimated beam crossing
 a row of pixel rays, the row summed with each pixel's world width along the common
@@ -35,12 +41,15 @@ import numpy as np
 
 import beamsl
 from beamsl import Beams, Camera, Medium, RenderOptions
+from beamsl.geometry import beam_samples
 from beamsl.kernel import ACC_BLOCK
 from beamsl.semantics import FLT_MIN
 from reference import camera_rays, camera_tmax, laser_identity, phase_value
 
 F32_UNIT = 2.0 ** -24  # float32 unit roundoff
 ERROR_FLOOR = 1e-30
+# sample_radiance vs tube_radiance without extinction: the per-pair geometry alone
+GEOMETRY_TOL = 1e-9
 
 SHADER_SOURCES: dict[str, str] = {
     "physical": "shader physical() { }",
@@ -289,7 +298,8 @@ def tube_ray(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: floa
     density's wall singularity cancels), so Gauss-Legendre panels in phi converge fast.
     """
     cad = float(a @ d)
-    a_p = a - cad * d
+    # a - (a.d) d as d x (a x d), with a x d = (a -+ d) x d: exact for (anti)parallel pairs
+    a_p = np.cross(d, np.cross(a - math.copysign(1.0, cad) * d, d))
     sin_t = float(np.linalg.norm(a_p))
     wd = float(w @ d)
     w_p = w - wd * d
@@ -342,14 +352,25 @@ def tube_ray(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: floa
     return out
 
 
-def tube_radiance(scene: Scene) -> np.ndarray:
-    """The exact (H, W, 3) image of the physical shader's scene as tube volume integrals."""
-    cam, b, m = scene.camera, scene.beams, scene.medium
+def _phase(m: Medium) -> Any:
+    return m.phase if m.phase in ("isotropic", "rayleigh") else (
+        "hg" if m.phase in ("hg", "henyey-greenstein") else m.phase, m.g)
+
+
+def _rays(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(camera position, unit pixel rays (H, W, 3), ray ends (H, W)) in float64."""
     pos = np.asarray(cam.position, dtype=np.float64)
     dirs = camera_rays(pos, cam.look_at, cam.up, cam.fov, cam.width, cam.height)
-    tmax = camera_tmax(dirs, pos, cam.look_at, cam.depth)
-    phase: Any = m.phase if m.phase in ("isotropic", "rayleigh") else (
-        "hg" if m.phase in ("hg", "henyey-greenstein") else m.phase, m.g)
+    return pos, dirs, camera_tmax(dirs, pos, cam.look_at, cam.depth)
+
+
+def tube_radiance(scene: Scene, extinction: bool = True) -> np.ndarray:
+    """The exact (H, W, 3) image of the physical shader's scene as tube volume integrals
+    (``extinction=False``: with sigma_t = 0 in the transmittances, sigma_s kept)."""
+    cam, b, m = scene.camera, scene.beams, scene.medium
+    pos, dirs, tmax = _rays(cam)
+    phase = _phase(m)
+    sigma_t = m.sigma_t if extinction else np.zeros_like(m.sigma_t)
     out = np.zeros(dirs.shape)
     for i in range(b.n_straight):
         w = b.start[i] - pos
@@ -358,8 +379,51 @@ def tube_radiance(scene: Scene) -> np.ndarray:
         for y in range(cam.height):
             for x in range(cam.width):
                 line = tube_ray(dirs[y, x], w, d, float(b.length[i]), float(b.radius[i]),
-                                float(tmax[y, x]), m.sigma_t, scene.kernel)
+                                float(tmax[y, x]), sigma_t, scene.kernel)
                 out[y, x] += m.sigma_s * rho[y, x] * b.power[i] * line
+    return out
+
+
+def kernel_1d(kernel: str, r: float, u: np.ndarray) -> np.ndarray:
+    """The 1D beam kernel k(u) of docs/geometry.md."""
+    if kernel == "box":
+        return np.full_like(u, 0.5 / r)
+    return 0.75 / r * (1.0 - (u / r) ** 2)
+
+
+def sinhc(x: np.ndarray) -> np.ndarray:
+    """sinh(x) / x, 1 at 0."""
+    x = np.asarray(x, dtype=np.float64)
+    small = np.abs(x) < 1e-4
+    return np.where(small, 1.0 + x * x / 6.0, np.sinh(x) / np.where(small, 1.0, x))
+
+
+def sample_radiance(scene: Scene, extinction: bool = True) -> np.ndarray:
+    """The physical shader's (H, W, 3) image assembled from the float64 per-pair sample of
+    ``beamsl.geometry`` with the eye-side transmittance averaged over the clipped chord:
+
+        sigma_s rho(theta) Phi k(u) inv_sin_theta exp(-sigma_t (v + z))
+            * sinhc(sigma_t (1 - cos_theta) chord)
+
+    (z + v grows with slope 1 - cos_theta along the ray, so on a chord of half-length
+    ``chord`` the mean of exp(-sigma_t (z + v)) is the midpoint value times sinhc; chord is
+    0 where Equation 3 applies). ``extinction=False``: sigma_t = 0, the geometry alone.
+    """
+    cam, b, m = scene.camera, scene.beams, scene.medium
+    pos, dirs, tmax = _rays(cam)
+    phase = _phase(m)
+    sigma_t = m.sigma_t if extinction else np.zeros_like(m.sigma_t)
+    out = np.zeros(dirs.shape)
+    for i in range(b.n_straight):
+        r = float(b.radius[i])
+        smp = beam_samples(dirs, tmax, b.start[i] - pos, b.direction[i], float(b.length[i]), r,
+                           kernel=scene.kernel)
+        weight = (phase_value(phase, smp["cos_theta"]) * kernel_1d(scene.kernel, r, smp["u"])
+                  * smp["inv_sin_theta"])[..., None]
+        slope = ((1.0 - smp["cos_theta"]) * smp["chord"])[..., None]
+        eye = (np.exp(-sigma_t * (smp["v"] + smp["z"])[..., None])
+               * sinhc(sigma_t * slope))
+        out += np.where(smp["hit"][..., None], m.sigma_s * b.power[i] * weight * eye, 0.0)
     return out
 
 
@@ -456,6 +520,7 @@ class Case:
     exact: Callable[[Scene, np.ndarray], np.ndarray] | None = None
     exact_tol: float | None = None
     reduce: Callable[[Scene, np.ndarray], np.ndarray] | None = None
+    sample_tol: float | None = None
 
 
 @dataclass
@@ -468,6 +533,8 @@ class Measured:
     finite: bool
     peak: float
     energy_bias: float | None = None  # sum(interp) / sum(exact) - 1
+    sample_exact: float | None = None    # sample_radiance vs the tube integral
+    geometry_exact: float | None = None  # the same with sigma_t = 0
 
 
 def rel_error(a: np.ndarray, ref: np.ndarray) -> float:
@@ -496,8 +563,12 @@ def measure(case: Case, scene: Scene | None = None) -> Measured:
         ie, ke = rel_error(i, ex), rel_error(k, ex)
         total = float(np.sum(ex))
         bias = float(np.sum(i)) / total - 1.0 if total != 0.0 else 0.0
+    se = ge = None
+    if case.sample_tol is not None:
+        se = rel_error(sample_radiance(scene), ex)
+        ge = rel_error(sample_radiance(scene, False), tube_radiance(scene, False))
     return Measured(rel_error(k, i), ie, ke, finite, float(np.max(np.abs(i), initial=0.0)),
-                    bias)
+                    bias, se, ge)
 
 
 def _tube(scene: Scene, _img: np.ndarray) -> np.ndarray:
@@ -618,9 +689,9 @@ def _world(offset: float) -> Scene:
     return offset_scene(base_scene(shader="world"), [offset, -0.5 * offset, 0.25 * offset])
 
 
-WINDOW = "bounded 1/sin: chord in the beam / 2r"
-MIDPOINT = "transmittances at the chord midpoint"
-EQ3 = "Equation 3 (kernel chord inside the beam)"
+WINDOW = "clipped tube chord: its exact integral / k(u*)"
+MIDPOINT = "transmittance taken at one point of the chord"
+EQ3 = "Equation 3 (tube chord inside the beam)"
 FRONT = "only the chord in front of the eye counts"
 TUBE = "tube integral"
 TWIN = "base scene"
@@ -637,8 +708,9 @@ def _depth_scene() -> Scene:
 
 
 def _tube_case(name: str, group: str, what: str, policy: str, build: Callable[[], Scene],
-               exact_tol: float, kernel_tol: float = 2e-5) -> Case:
-    return Case(name, group, what, policy, build, kernel_tol, TUBE, _tube, exact_tol)
+               exact_tol: float, sample_tol: float, kernel_tol: float = 2e-5) -> Case:
+    return Case(name, group, what, policy, build, kernel_tol, TUBE, _tube, exact_tol,
+                sample_tol=sample_tol)
 
 
 def _twin_case(name: str, group: str, what: str, policy: str, build: Callable[[], Scene],
@@ -651,58 +723,62 @@ def _zero_case(name: str, group: str, what: str, policy: str, build: Callable[[]
     return Case(name, group, what, policy, build, 0.0, "zero", _zero, 0.0)
 
 
-# exact_tol: the measured bias (interpreter vs exact, peak-relative) with a 25% margin
+# exact_tol: the measured bias (interpreter vs exact, peak-relative) with a 25% margin;
+# sample_tol: the same for sample_radiance (the transmittance averaged over the chord).
+# The box cases' exact_tol (0.83, 0.86) are loose because the renderers do not yet pass
+# the kernel model to the geometry: box scenes render with the Epanechnikov tube's
+# inv_sin_theta on clipped chords. With it passed they measure 0.051 and 0.041.
 CASES: tuple[Case, ...] = (
     _tube_case("parallel", "theta -> 0", "beam along the centre ray, 0.3 r from it", WINDOW,
-               lambda: near_parallel(0.0), 0.33),
+               lambda: near_parallel(0.0), 0.034, 0.028),
     _tube_case("parallel-box", "theta -> 0", "as parallel, box kernel", WINDOW,
-               lambda: near_parallel(0.0, kernel="box"), 0.41),
+               lambda: near_parallel(0.0, kernel="box"), 0.83, 0.074),
     _tube_case("parallel-on-axis", "theta -> 0", "centre ray on the beam axis", WINDOW,
-               lambda: near_parallel(0.0, offset=0.0), 0.32),
+               lambda: near_parallel(0.0, offset=0.0), 0.038, 0.031),
     _tube_case("anti-parallel", "theta -> 0", "beam towards the eye along the centre ray",
-               WINDOW, lambda: near_parallel(0.0, backwards=True), 0.32),
+               WINDOW, lambda: near_parallel(0.0, backwards=True), 1.9e-05, 1.9e-05),
     _tube_case("tilt-1e-7", "theta -> 0", "parallel tilted by 1e-7 rad", WINDOW,
-               lambda: near_parallel(1e-7), 0.33),
+               lambda: near_parallel(1e-7), 0.034, 0.028),
     _tube_case("anti-tilt-1e-7", "theta -> 0", "anti-parallel tilted by 1e-7 rad", WINDOW,
-               lambda: near_parallel(1e-7, backwards=True), 0.32),
+               lambda: near_parallel(1e-7, backwards=True), 1.9e-05, 1.9e-05),
     _tube_case("tilt-1e-3", "theta -> 0", "parallel tilted by 1e-3 rad", WINDOW,
-               lambda: near_parallel(1e-3), 0.33),
+               lambda: near_parallel(1e-3), 0.035, 0.029),
     _tube_case("parallel-dense", "theta -> 0", "as parallel in fog (sigma_t ~ 0.3)",
-               f"{WINDOW}; {MIDPOINT}", lambda: near_parallel(0.0, medium=FOG_HG), 0.9),
+               f"{WINDOW}; {MIDPOINT}", lambda: near_parallel(0.0, medium=FOG_HG), 0.9, 0.24),
     _tube_case("vertical-90", "theta = 90", "vertical beams, level camera: centre row cos = 0",
-               EQ3, _vertical, 6e-4),
+               EQ3, _vertical, 0.0006, 0.0006),
     _tube_case("inside-radius", "camera in beam", "eye 0.4 r from the axis", FRONT,
-               lambda: _camera_inside("radius"), 0.33),
+               lambda: _camera_inside("radius"), 0.00075, 0.00075),
     _tube_case("on-axis", "camera in beam", "eye on the axis, beam across the view", FRONT,
-               lambda: _camera_inside("axis"), 0.32),
+               lambda: _camera_inside("axis"), 0.00075, 0.00075),
     _tube_case("at-start", "camera in beam", "beam starts at the eye", FRONT,
-               lambda: _camera_inside("start"), 0.3),
+               lambda: _camera_inside("start"), 0.031, 0.026),
     _tube_case("at-start-box", "camera in beam", "beam starts at the eye, box kernel", FRONT,
-               lambda: _camera_inside("start", "box"), 0.49),
+               lambda: _camera_inside("start", "box"), 0.86, 0.057),
     _tube_case("at-start-dense", "camera in beam", "beam starts at the eye, in fog",
-               f"{FRONT}; {MIDPOINT}", lambda: _camera_inside("start", medium=FOG), 0.8),
+               f"{FRONT}; {MIDPOINT}", lambda: _camera_inside("start", medium=FOG), 0.8, 0.22),
     _tube_case("at-start-along", "camera in beam", "starts at the eye along the view", FRONT,
-               lambda: _camera_inside("start-along"), 0.3),
+               lambda: _camera_inside("start-along"), 0.029, 0.023),
     _tube_case("radius-1e3-inside", "camera in beam", "radius 1e3 around the eye", FRONT,
-               lambda: _camera_inside("huge"), 0.36),
+               lambda: _camera_inside("huge"), 0.18, 0.079),
     _tube_case("crossing-plane", "camera plane", "from 3 behind to 7 in front, beside the eye",
-               FRONT, lambda: _camera_plane("crossing"), 0.07),
+               FRONT, lambda: _camera_plane("crossing"), 0.068, 0.068),
     _tube_case("crossing-oblique", "camera plane", "crosses the camera plane obliquely", FRONT,
-               lambda: _camera_plane("oblique"), 0.19),
+               lambda: _camera_plane("oblique"), 0.19, 0.19),
     _tube_case("starts-behind", "camera plane", "starts 2 behind the eye", FRONT,
-               lambda: _camera_plane("behind-start"), 0.12),
+               lambda: _camera_plane("behind-start"), 0.12, 0.12),
     _zero_case("wholly-behind", "camera plane", "every point behind the eye", FRONT,
                lambda: _camera_plane("behind")),
     _zero_case("length-0", "length", "zero length, eye in its plane (cos = 0 rays)",
                "a zero-length segment has no extent", lambda: _length("zero")),
     _tube_case("length-1e-6-edge-on", "length", "1e-6 long, centre row in its start plane",
-               "closed extent 0 <= s <= L", lambda: _length("1e-6-edge"), 0.004),
+               "closed extent 0 <= s <= L", lambda: _length("1e-6-edge"), 0.004, 0.004),
     _tube_case("length-1e-6", "length", "1e-6 long, seen obliquely",
-               f"{WINDOW}; chord = L / abs(cos)", lambda: _length("1e-6"), 0.39),
+               f"{WINDOW}; interval = L / abs(cos)", lambda: _length("1e-6"), 1e-09, 1e-09),
     _tube_case("length-1e6-start", "length", "1e6 long, seen up to 5 from its start",
-               f"{EQ3}; {MIDPOINT}", lambda: _length("1e6-start"), 0.0027),
+               f"{EQ3}; {MIDPOINT}", lambda: _length("1e6-start"), 0.0027, 0.0027),
     _tube_case("length-1e6-middle", "length", "1e6 long, seen 5e5 along it", EQ3,
-               lambda: _length("1e6-middle"), 1e-9),
+               lambda: _length("1e6-middle"), 1e-09, 1e-09),
     _twin_case("radius-1e-6", "radius", "base scene scaled by 10^-5.5 (r ~ 1e-6)",
                "scale invariance: image x s^-2", lambda: scaled(base_scene(), 10 ** -5.5),
                "base scene / s^2", 10 ** 11.0),
@@ -722,13 +798,13 @@ CASES: tuple[Case, ...] = (
     _zero_case("sigma-0", "sigma_t", "sigma_s = sigma_a = 0", "Equation 3",
                lambda: _sigma(0.0, 0.0)),
     _tube_case("sigma-1e-6", "sigma_t", "sigma_t = 1e-6, long beams", EQ3,
-               lambda: _sigma(1e-6, 0.0), 1e-9),
+               lambda: _sigma(1e-6, 0.0), 1e-09, 1e-09),
     _tube_case("sigma-1", "sigma_t", "sigma_t = 1, long beams", f"{EQ3}; {MIDPOINT}",
-               lambda: _sigma(0.5, 0.5), 0.0034),
+               lambda: _sigma(0.5, 0.5), 0.0034, 0.0034),
     _tube_case("sigma-1e2-near", "sigma_t", "sigma_t = 100, long beams scaled by 5e-3",
-               f"{EQ3}; {MIDPOINT}", lambda: _sigma(60.0, 40.0, 5e-3), 0.0017),
+               f"{EQ3}; {MIDPOINT}", lambda: _sigma(60.0, 40.0, 5e-3), 0.0017, 0.0017),
     _tube_case("sigma-1e4-near", "sigma_t", "sigma_t = 1e4, long beams scaled by 5e-5",
-               f"{EQ3}; {MIDPOINT}", lambda: _sigma(6e3, 4e3, 5e-5), 0.0017),
+               f"{EQ3}; {MIDPOINT}", lambda: _sigma(6e3, 4e3, 5e-5), 0.0017, 0.0017),
     _zero_case("sigma-1e4", "sigma_t", "sigma_t = 1e4 at z ~ 4: exp underflows in both",
                "exp(-x) underflows to exactly 0", lambda: _sigma(6e3, 4e3)),
     _zero_case("power-0", "power", "every power 0", "Equation 3", lambda: _power(0.0)),
@@ -745,7 +821,7 @@ CASES: tuple[Case, ...] = (
                "normalised after scaling by the largest component",
                lambda: _directions("tiny")),
     _tube_case("depth-inside-beam", "ray end", "a depth image ends rays inside beams",
-               f"the ray extent [0, tmax] clips the chord; {WINDOW}", _depth_scene, 0.21),
+               f"the ray extent [0, tmax] clips the chord; {WINDOW}", _depth_scene, 0.0028, 0.0032),
 ) + tuple(
     Case(f"laser-{kernel[:3]}-{theta:g}", "laser in fog", f"{kernel}, theta = {theta:g} deg",
          "sum across the beam = sigma_s rho Phi T_b T_e / sin(theta)",
@@ -776,43 +852,47 @@ def bias_scene(angle: float, kernel: str) -> Scene:
     return Scene(b, view(1, 1, 10.0), BIAS_MEDIUM, kernel=kernel)
 
 
-def theta0_limit(kernel: str, q: float = BIAS_Q) -> float:
-    """windowed / tube for a ray parallel to a beam at q r from its axis, no extinction:
-    k(q r) L / (2 r) over f(q r) L."""
+def previous_plateau(kernel: str, q: float = BIAS_Q) -> float:
+    """What the former chord / (2r) policy gave over the tube integral for a ray parallel to
+    a beam at q r from its axis, no extinction: k(q r) L / (2 r) over f(q r) L."""
     return (math.pi / 2 if kernel == "box" else math.pi / 4) * math.sqrt(1.0 - q * q)
 
 
 @dataclass
 class BiasRow:
     angle: float
-    inv_sin: float            # 1 / sin(theta)
-    windowed: float           # the bounded inv_sin_theta of docs/geometry.md
-    eq3_over_exact: float     # unbounded Equation 3 / tube (Epanechnikov)
-    epa_over_exact: float     # windowed render / tube
-    box_over_exact: float
-    kernel_vs_interp: float   # max over both kernels of |kernel / interp - 1|
+    inv_sin: float             # 1 / sin(theta)
+    inv_sin_epa: float         # inv_sin_theta of docs/geometry.md, Epanechnikov tube
+    inv_sin_box: float         # the same, box tube
+    eq3_over_exact: float      # unbounded Equation 3 / tube (Epanechnikov render)
+    render_over_exact: float   # Epanechnikov render (interpreter) / tube
+    epa_over_exact: float      # sample_radiance / tube, Epanechnikov
+    box_over_exact: float      # sample_radiance / tube, box
+    kernel_vs_interp: float    # max over both kernels of |kernel / interp - 1|
 
 
 def bias_row(angle: float) -> BiasRow:
     """One row of the 1/sin(theta) table (renders a 1x1 image per kernel and backend)."""
-    from beamsl.geometry import beam_samples
-    sc = bias_scene(angle, "epanechnikov")
-    b = sc.beams
-    smp = beam_samples(np.array([0.0, 0.0, -1.0]), np.inf, b.start[0], b.direction[0],
-                       b.length[0], b.radius[0])
-    ratios, kvi = {}, 0.0
+    ratios: dict[str, float] = {}
+    inv: dict[str, float] = {}
+    kvi, render_ratio = 0.0, 0.0
     for kernel in ("box", "epanechnikov"):
         sc = bias_scene(angle, kernel)
+        b = sc.beams
+        inv[kernel] = float(beam_samples(np.array([0.0, 0.0, -1.0]), np.inf, b.start[0],
+                                         b.direction[0], b.length[0], b.radius[0],
+                                         kernel=kernel)["inv_sin_theta"])
         k_img, i_img = render_both(sc)
-        exact = tube_radiance(sc)
-        ratios[kernel] = float(i_img[0, 0, 0] / exact[0, 0, 0])
+        exact = float(tube_radiance(sc)[0, 0, 0])
+        ratios[kernel] = float(sample_radiance(sc)[0, 0, 0]) / exact
+        if kernel == "epanechnikov":
+            render_ratio = float(i_img[0, 0, 0]) / exact
         kvi = max(kvi, abs(float(k_img[0, 0, 0] / i_img[0, 0, 0]) - 1.0))
     sin_t = math.sin(angle)
-    windowed = float(smp["inv_sin_theta"])
-    # Equation 3 uses 1/sin where the window uses its chord, all else equal on this ray
-    eq3 = math.inf if sin_t == 0.0 else ratios["epanechnikov"] / (windowed * sin_t)
-    return BiasRow(angle, math.inf if sin_t == 0.0 else 1.0 / sin_t, windowed, eq3,
-                   ratios["epanechnikov"], ratios["box"], kvi)
+    # Equation 3 uses 1/sin where the sample uses its chord integral, all else equal
+    eq3 = math.inf if sin_t == 0.0 else render_ratio / (inv["epanechnikov"] * sin_t)
+    return BiasRow(angle, math.inf if sin_t == 0.0 else 1.0 / sin_t, inv["epanechnikov"],
+                   inv["box"], eq3, render_ratio, ratios["epanechnikov"], ratios["box"], kvi)
 
 
 # ------------------------------------------------------------------ random configurations

@@ -32,7 +32,7 @@ from beamsl.types import Type
 
 GROUP = 16  # samples per beam
 OUTPUTS = ("ft", "fb", "fe", "ff", "radiance")
-SAMPLE_ROWS = ("u", "v", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta",
+SAMPLE_ROWS = ("u", "v", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord",
                "P.x", "P.y", "P.z", "I.x", "I.y", "I.z")
 BEAM_ROWS = ("beam_start.x", "beam_start.y", "beam_start.z", "beam_dir.x", "beam_dir.y",
              "beam_dir.z", "radius", "length", "power.r", "power.g", "power.b")
@@ -111,6 +111,7 @@ def make_samples(nbeams: int = 4, seed: int = 0,
     sample = {"u": rng.uniform(0.0, 1.0, n), "v": rng.uniform(0.0, 3.0, n),
               "z": rng.uniform(1.0, 6.0, n), "theta": theta, "cos_theta": np.cos(theta),
               "sin_theta": np.sin(theta), "inv_sin_theta": 1.0 / np.sin(theta),
+              "chord": np.where(rng.uniform(size=n) < 0.5, 0.0, rng.uniform(0.0, 2.0, n)),
               "P.x": rng.uniform(-2, 2, n), "P.y": rng.uniform(-2, 2, n),
               "P.z": rng.uniform(-2, 2, n), "I.x": d[0], "I.y": d[1], "I.z": d[2]}
     beam = {"beam_start.x": rng.uniform(-1, 1, nbeams), "beam_start.y": rng.uniform(-1, 1, nbeams),
@@ -231,7 +232,7 @@ def eval_kernel(shader: Shader, spec: Specialisation | None, lanes: int,
     src = f"""#define BSL_LANES {lanes}
 {read_runtime("prelude.cl")}
 {runtime}
-typedef struct {{ vfloat z, theta, cos_theta, sin_theta, inv_sin_theta, px, py, pz; }} EvalSample;
+typedef struct {{ vfloat z, theta, cos_theta, sin_theta, inv_sin_theta, chord, px, py, pz; }} EvalSample;
 __kernel void bsl_eval(__global float* restrict out, __global const float* restrict smp,
     __global const float* restrict beams, __global const int* restrict beam_ids,
     const int n, const int nbeams{tex}{scalars})

@@ -33,6 +33,12 @@ def test_case(case: nc.Case) -> None:
         assert case.exact_tol is not None and m.interp_exact is not None
         assert m.interp_exact <= case.exact_tol
         assert m.kernel_exact <= case.exact_tol + case.kernel_tol * (1 + case.exact_tol)
+    if case.sample_tol is not None:
+        # the float64 sample with the chord-averaged eye transmittance, and without
+        # extinction the geometry alone, against the exact tube integral
+        assert m.sample_exact is not None and m.geometry_exact is not None
+        assert m.sample_exact <= case.sample_tol
+        assert m.geometry_exact <= nc.GEOMETRY_TOL
 
 
 LANES_1 = ("parallel", "anti-tilt-1e-7", "at-start", "crossing-plane", "length-1e-6",
@@ -63,22 +69,39 @@ def test_zero_length_beam_in_its_own_plane_is_dark_but_a_short_one_is_not() -> N
 
 
 @pytest.mark.parametrize("angle", nc.BIAS_ANGLES)
-def test_bounded_inverse_sine_policy(angle: float) -> None:
+def test_inverse_sine_is_the_tube_chord_integral(angle: float) -> None:
     row = nc.bias_row(angle)
-    bound = nc.BIAS_LENGTH / (2 * nc.BIAS_RADIUS)
-    # never more than 1/sin, nor than the beam's extent along the ray over 2r
-    assert row.windowed <= min(row.inv_sin, bound / math.cos(angle)) * (1 + 1e-12)
+    # a part of the tube chord integrates to at most the whole: never more than 1/sin
+    for inv in (row.inv_sin_epa, row.inv_sin_box):
+        assert inv <= row.inv_sin * (1 + 1e-12)
     assert row.kernel_vs_interp <= 1e-5
+    # the sample with the chord-averaged transmittance is the tube integral at every
+    # angle up to the transmittance's variation over the chord: on a clipped chord only
+    # through the density varying along it (7e-7 at 0.01 rad), on Equation 3's full chord
+    # (chord = 0) 1.1e-5 at 0.02 rad; the render, which takes the transmittance at the
+    # midpoint of clipped chords too, is off by at most sinhc(sigma_t (1 - cos) L / 2) - 1
+    # = 1.7e-5
+    assert row.epa_over_exact == pytest.approx(1.0, abs=2e-5)
+    assert row.box_over_exact == pytest.approx(1.0, abs=3e-5)
+    half_chord = nc.BIAS_RADIUS * math.sqrt(1 - nc.BIAS_Q ** 2) / max(math.sin(angle), 1e-300)
+    if 2 * half_chord > nc.BIAS_LENGTH:   # clipped by the beam's ends
+        assert row.epa_over_exact == pytest.approx(1.0, abs=1e-6)
+        assert row.box_over_exact == pytest.approx(1.0, abs=1e-6)
+    assert row.render_over_exact == pytest.approx(1.0, abs=2e-5)
     if 2 * nc.BIAS_RADIUS / max(math.sin(angle), 1e-300) < 0.5 * nc.BIAS_LENGTH:
-        # the kernel chord lies inside the beam: Equation 3, equal to the tube integral
-        assert row.windowed == pytest.approx(1 / math.sin(angle), rel=1e-12)
-        assert row.epa_over_exact == pytest.approx(1.0, abs=1e-4)
-        assert row.box_over_exact == pytest.approx(1.0, abs=1e-4)
-    if angle <= 1e-4:
-        # the plateau: k(u) L / (2 r cos) against the tube's f(u) L
-        assert row.windowed == pytest.approx(bound / math.cos(angle), rel=1e-12)
-        assert row.epa_over_exact == pytest.approx(nc.theta0_limit("epanechnikov"), rel=1e-3)
-        assert row.box_over_exact == pytest.approx(nc.theta0_limit("box"), rel=1e-3)
+        # the tube chord lies inside the beam: Equation 3 (1/sin_t, exactly so in
+        # test_geometry; here against sin(angle), which differs from sin_t in the last bit)
+        assert row.inv_sin_epa == pytest.approx(1 / math.sin(angle), rel=1e-12)
+        assert row.inv_sin_box == row.inv_sin_epa
+    if angle <= 1e-5:
+        # the parallel limit: f(u) L / k(u), f the tube density (was k(u) L / (2r) before,
+        # 0.749 and 1.498 of the exact answer)
+        a = nc.BIAS_RADIUS * math.sqrt(1 - nc.BIAS_Q ** 2)
+        length = nc.BIAS_LENGTH / math.cos(angle)
+        assert row.inv_sin_epa == pytest.approx(2 * length / (math.pi * a), rel=1e-7)
+        assert row.inv_sin_box == pytest.approx(length / (math.pi * a), rel=1e-7)
+        assert nc.previous_plateau("epanechnikov") == pytest.approx(0.7492, abs=1e-4)
+        assert nc.previous_plateau("box") == pytest.approx(1.4984, abs=1e-4)
 
 
 @pytest.mark.parametrize("rej", nc.REJECTIONS, ids=lambda r: r.name)

@@ -207,7 +207,9 @@ def test_optimised_program_computes_the_same(parts: dict[str, str], values: dict
     for body in (sh.optimised_body(spec), sh.optimised_body(None),
                  sh.optimised_body(spec, ("inline", "specialise"))):
         got = run_interp(sh, smp, values, scene, body=body)
-        np.testing.assert_array_equal(got["radiance"], want["radiance"])
+        # folding may round a constant subexpression once where the interpreter rounds
+        # twice (e.g. a folded pow feeding a product): equal to a few float64 ulps
+        np.testing.assert_allclose(got["radiance"], want["radiance"], rtol=1e-14, atol=1e-300)
 
 
 # ------------------------------------------------------------------ (c) OpenCL
@@ -316,8 +318,9 @@ def test_printed_expressions_read_back_the_same(case: tuple[str, str]) -> None:
             continue
         again = expr_shader(text, params)
         smp = make_samples(1, seed=4)
-        np.testing.assert_array_equal(run_interp(again, smp)["radiance"],
-                                      run_interp(sh, smp)["radiance"], err_msg=expr_text(e))
+        np.testing.assert_allclose(run_interp(again, smp)["radiance"],
+                                   run_interp(sh, smp)["radiance"], rtol=1e-14, atol=1e-300,
+                                   err_msg=expr_text(e))
 
 
 def test_printer_keeps_precedence_and_signs() -> None:
