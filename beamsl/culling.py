@@ -3,17 +3,19 @@
 For a segment of length L, radius r, power Phi, arc start v0 and nearest distance to the
 eye z_min, no pixel can receive more than
 
-    B = sigma_s rho_max Phi k(0) min(sqrt(L^2 + 4 r^2) / (2 r), 1 / sin_min)
-        exp(-sigma_t (z_min + v0))
+    B = sigma_s rho_max Phi G exp(-sigma_t (z_min + v0))
 
-because the windowed 1/sin(theta) (docs/geometry.md) is the ray length inside the beam over 2r, at most
-min(L/|cos|, 2r/sin) <= sqrt(L^2 + 4r^2), and also at most 1/sin_min, where sin_min is
-the smallest sin(theta) of any eye ray that reaches the capsule.  Seen from a point, the
-angle between the axis and the direction to a point on it is monotonic along the axis,
-so sin_min is reached at an end of the segment, widened by asin(r / distance).  Culling
-the segments with max(B) < tolerance changes any pixel by at most the sum of the culled
-B's that reach it; the render reports that sum over all culled segments as the bound.
-A shader that defines any output has no such bound, so nothing is culled for it.
+where G bounds k(u) * inv_sin_theta.  That product is the integral of the beam's tube
+density along the part of the eye ray inside the beam (docs/geometry.md), so it is at
+most k(0) / sin_min, where sin_min is the smallest sin(theta) of any eye ray that reaches
+the capsule (seen from a point, the angle between the axis and the direction to a point
+on it is monotonic along the axis, so it is reached at an end of the segment, widened by
+asin(r / distance)); and for the Epanechnikov tube, whose density peaks at 3/(2 pi r^2),
+also at most 3 sqrt(L^2 + 4 r^2) / (2 pi r^2), the longest chord times that peak.  The
+box tube's density has no maximum at its wall, so only the first bound holds for it.
+Culling the segments with max(B) < tolerance changes any pixel by at most the sum of the
+culled B's that reach it; the render reports that sum over all culled segments.  A
+shader that defines any output has no such bound, so nothing is culled for it.
 """
 from __future__ import annotations
 
@@ -46,7 +48,6 @@ def contribution_bounds(seg: Any, medium: Medium, kernel: str) -> np.ndarray:
     r = np.asarray(seg.radius, dtype=np.float64)
     t = np.clip(-(start * d).sum(1), 0.0, L)  # closest point of the axis to the eye
     zmin = np.maximum(np.linalg.norm(start + t[:, None] * d, axis=1) - r, 0.0)
-    chord = np.sqrt(L * L + 4 * r * r) / (2 * r)
     sin_min = np.full(len(L), np.inf)
     for q in (start, start + L[:, None] * d):
         dist = np.linalg.norm(q, axis=1)
@@ -56,12 +57,14 @@ def contribution_bounds(seg: Any, medium: Medium, kernel: str) -> np.ndarray:
         lo, hi = np.maximum(ang - slack, 0.0), np.minimum(ang + slack, np.pi)
         sin_min = np.minimum(sin_min, np.minimum(np.sin(lo), np.sin(hi)))
     sin_min = np.where(zmin > 0.0, np.nan_to_num(sin_min, nan=0.0), 0.0)
-    with np.errstate(divide="ignore"):
-        chord = np.minimum(chord, 1.0 / sin_min)
     k0 = KERNEL_PEAK[kernel] / r
+    with np.errstate(divide="ignore"):
+        g = k0 / sin_min
+    if kernel == "epanechnikov":
+        g = np.minimum(g, 3 * np.sqrt(L * L + 4 * r * r) / (2 * np.pi * r * r))
     att = np.exp(-medium.sigma_t[None, :] * (zmin + np.asarray(seg.v0, np.float64))[:, None])
     return (medium.sigma_s[None, :] * phase_max(medium) * np.asarray(seg.power, np.float64)
-            * (k0 * chord)[:, None] * att)
+            * g[:, None] * att)
 
 
 def cull(seg: Any, medium: Medium, kernel: str, tolerance: float) -> tuple[np.ndarray, float]:

@@ -122,8 +122,9 @@ def test_contribution_culling_stays_within_its_reported_bound() -> None:
     med = beamsl.Medium(sigma_s=0.3, sigma_a=0.2)
     beams = spot_light_beams(SPOT["position"], SPOT["direction"], SPOT["cone"],
                              SPOT["power"] * 0.05, 3000, 0.05, sigma_t=med.sigma_t, bounds=BOUNDS)
-    far = beamsl.Beams(start=[[0, 0, -40.0]], direction=[[1, 0, 0]], length=[3.0],
-                       radius=[0.05], power=[[0.01, 0.01, 0.01]])
+    far = beamsl.Beams(start=[[0, 0, -40.0], [0.01, 0.3, 4.9], [0.3, 0.5, 3.0]],
+                       direction=[[1, 0, 0], [0, 0, -1], [0.01, 0, -1]], length=[3.0, 6.0, 4.0],
+                       radius=[0.05, 0.08, 0.05], power=[[0.01] * 3, [2e-5] * 3, [4e-5] * 3])
     beams = beamsl.Beams.concat([beams, far])
     cam = beamsl.Camera(position=(0, 0.3, 5), look_at=(0, 0.3, 0), fov=60, width=32, height=24)
     full = beamsl.render(PHYSICAL, beams, cam, med)
