@@ -1,5 +1,8 @@
-"""The float64 beam x ray sample of docs/geometry.md (the reference for runtime/beam_geometry.cl)."""
+"""The float64 beam x ray sample of docs/geometry.md (reference for runtime/beam_geometry.cl)."""
 from __future__ import annotations
+
+import math
+from fractions import Fraction
 
 import numpy as np
 
@@ -20,20 +23,58 @@ def _parts(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x[..., 0], x[..., 1], x[..., 2]
 
 
-def tube_chord_mean(x0: np.ndarray, x1: np.ndarray, dx: np.ndarray, box: bool) -> np.ndarray:
-    """Mean over [x0, x1] of the tube density across the chord, in chord units.
+# The moments of the tube density over a clipped chord need five functions of the
+# half-angle h in [0, pi/2] whose closed forms cancel to O(h^3 .. h^7) for small h; each is
+# evaluated as f(h) / h^n by its Taylor series in h^2, which converges to rounding on the
+# whole range (docs/geometry.md). f = sum of coef * h^p * (sin or cos)(k h), and n:
+CHORD_FUNCTIONS: dict[str, tuple[tuple[tuple[Fraction, int, str, int], ...], int]] = {
+    # sin h - h cos h
+    "a": (((Fraction(1), 0, "sin", 1), (Fraction(-1), 1, "cos", 1)), 3),
+    # h - sin(2h) / 2
+    "b": (((Fraction(1), 1, "cos", 0), (Fraction(-1, 2), 0, "sin", 2)), 3),
+    # 2h + h cos(2h) - 3/2 sin(2h)
+    "d": (((Fraction(2), 1, "cos", 0), (Fraction(1), 1, "cos", 2),
+           (Fraction(-3, 2), 0, "sin", 2)), 5),
+    # 3 (sin h - h cos h) - sin^3 h
+    "f": (((Fraction(9, 4), 0, "sin", 1), (Fraction(-3), 1, "cos", 1),
+           (Fraction(1, 4), 0, "sin", 3)), 5),
+    # 3h/2 + h cos(2h) - 7/6 sin(2h) - 1/24 sin(4h)
+    "q": (((Fraction(3, 2), 1, "cos", 0), (Fraction(1), 1, "cos", 2),
+           (Fraction(-7, 6), 0, "sin", 2), (Fraction(-1, 24), 0, "sin", 4)), 7),
+}
+# terms that reach float64 rounding at h = pi/2
+_SERIES_TERMS = {"a": 10, "b": 13, "d": 12, "f": 14, "q": 16}
 
-    ``x = (t - t*) sin_t / a`` runs over [-1, 1] along the full tube chord, where the density
-    is ``g(x) = 1 / sqrt(1 - x^2)`` (box) or ``2 sqrt(1 - x^2)`` (Epanechnikov), each
-    normalised so that its mean over the full chord is ``pi / 2``. ``dx = x1 - x0 >= 0`` is
-    passed separately, computed from the interval's length: x0 and x1 themselves may carry
-    absolute errors far larger than dx (t* is far away for near-parallel pairs), so nothing
-    here subtracts them. With ``phi = asin(x)`` and ``dphi = phi1 - phi0``,
-    ``sin(dphi) / dx`` and ``1 + cos(dphi)`` have cancellation-free forms, and
-    ``dphi = 2 atan2(sin dphi, 1 + cos dphi)`` takes one arctangent of a ratio in [0, 1];
-    the Epanechnikov term ``x sqrt(1 - x^2)`` is ``sin(2 phi) / 2``, whose difference is
-    ``cos(phi1 + phi0) sin(dphi)``.
-    """
+
+def chord_series(name: str, terms: int) -> list[Fraction]:
+    """The first ``terms`` Taylor coefficients, in powers of h^2, of CHORD_FUNCTIONS[name]
+    divided by its power of h (exact rationals)."""
+    parts, power = CHORD_FUNCTIONS[name]
+    order = power + 2 * terms
+    coef = [Fraction(0)] * order
+    for c, p, trig, k in parts:
+        for m in range(1 if trig == "sin" else 0, order - p, 2):
+            coef[m + p] += c * (-1) ** (m // 2) * Fraction(k) ** m / math.factorial(m)
+    if any(coef[:power]) or any(coef[power + 1::2]):
+        raise ValueError(f"chord function '{name}' is not O(h^{power}) and odd/even")
+    return coef[power::2]
+
+
+_SERIES = {name: np.array([float(c) for c in chord_series(name, n)])
+           for name, n in _SERIES_TERMS.items()}
+
+
+def _series(name: str, h2: np.ndarray) -> np.ndarray:
+    coef = _SERIES[name]
+    out = np.full_like(h2, coef[-1])
+    for c in coef[-2::-1]:
+        out = out * h2 + c
+    return out
+
+
+def _chord_angle(x0: np.ndarray, x1: np.ndarray, dx: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(dphi / dx, c0 + c1 floored) for the interval [x0, x1] of width dx, phi = asin x."""
     c0 = np.sqrt(np.maximum((1.0 - x0) * (1.0 + x0), 0.0))
     c1 = np.sqrt(np.maximum((1.0 - x1) * (1.0 + x1), 0.0))
     csum = c0 + c1
@@ -48,11 +89,54 @@ def tube_chord_mean(x0: np.ndarray, x1: np.ndarray, dx: np.ndarray, box: bool) -
     z = np.minimum(sd, opc) / np.maximum(np.maximum(sd, opc), _TINY)
     at = np.arctan(z)
     atanc = np.where(z < _ATANC_SERIES, 1.0 - z * z / 3.0, at / np.where(z > 0.0, z, 1.0))
-    dphi = np.where(acute, 2.0 * ratio / np.where(acute, opc, 1.0) * atanc,
-                    (np.pi - 2.0 * at) / np.maximum(dx, _TINY))
+    slope = np.where(acute, 2.0 * ratio / np.where(acute, opc, 1.0) * atanc,
+                     (np.pi - 2.0 * at) / np.maximum(dx, _TINY))
+    return slope, den
+
+
+def tube_chord_moments(x0: np.ndarray, x1: np.ndarray, dx: np.ndarray, box: bool
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The tube density across the chord over [x0, x1]: (mean, offset, half).
+
+    ``x = (t - t*) sin_t / a`` runs over [-1, 1] along the full tube chord, where the density
+    is ``g(x) = 1 / sqrt(1 - x^2)`` (box) or ``2 sqrt(1 - x^2)`` (Epanechnikov), each
+    normalised so that its mean over the full chord is ``pi / 2``. ``mean`` is its mean over
+    [x0, x1]; ``offset`` the distance of its centroid from the interval's middle and
+    ``half`` sqrt(3) times its standard deviation, both in units of ``dx`` (0 and 1/2 for a
+    constant density, so ``half * dx`` is the half-length of the uniform interval with the
+    same variance). ``dx = x1 - x0 >= 0`` is passed separately, computed from the
+    interval's length: x0 and x1 themselves may carry absolute errors far larger than dx
+    (t* is far away for near-parallel pairs), so nothing here subtracts them. With
+    ``phi = asin(x)``, ``h = (phi1 - phi0) / 2`` comes from ``sin(dphi) / dx`` and
+    ``1 + cos(dphi)`` (cancellation-free) as ``dphi = 2 atan2(sin dphi, 1 + cos dphi)``,
+    and ``tan(phi_m) = (x0 + x1) / (c0 + c1)`` at the interval's middle angle; the moments
+    about the middle are then closed forms in h and tan(phi_m) (docs/geometry.md).
+    """
+    slope, den = _chord_angle(x0, x1, dx)
+    h = 0.5 * slope * dx
+    sh, ch = np.sin(h), np.maximum(np.cos(h), 0.0)
+    sinc = np.where(h > 0.0, sh / np.where(h > 0.0, h, 1.0), 1.0)
+    h2 = h * h
+    # tau = h tan(phi_m), |tau| <= h cot(h): the interval lies inside [-pi/2, pi/2]
+    lim = ch / sinc
+    tan_m = (x0 + x1) / den
+    tau = np.clip(tan_m * h, -lim, lim)
+    d = _series("d", h2)
     if box:
-        return dphi
-    return (c0 * c1 - x0 * x1) * ratio + dphi
+        offset = tau * _series("a", h2) / (2.0 * sinc)
+        spread = (h2 + 3.0 * tau * tau) * d / (2.0 * sinc * sinc)
+        mean = slope
+    else:
+        big = h2 + tau * tau                                   # h^2 / cos^2(phi_m)
+        m0 = big * _series("b", h2) + 2.0 * sinc * ch          # M0 / (2 h cos^2(phi_m))
+        offset = tau * (big * _series("f", h2) - 2.0 * sinc ** 3) / (6.0 * sinc * m0)
+        spread = big * (1.5 * big * _series("q", h2) - d) / (sinc * sinc * m0)
+        tan_c = np.minimum(np.abs(tan_m), 1e150)
+        cos2 = np.maximum(1.0 / (1.0 + tan_c * tan_c), sh * sh)      # cos^2(phi_m)
+        mean = slope * (h2 * _series("b", h2) + 2.0 * cos2 * sinc * ch)
+    # 12 variance / dx^2 = 1 + (12 <y^2> / dx^2 - 1) - 12 offset^2, y from the middle
+    half = 0.5 * np.sqrt(np.maximum(1.0 + spread - 12.0 * offset * offset, 0.0))
+    return mean, offset, half
 
 
 def kernel_code(kernel: str) -> int:
@@ -132,7 +216,6 @@ def beam_samples(a: np.ndarray, tmax: np.ndarray, w: np.ndarray, d: np.ndarray,
         extent_only = valid & has_a & (t0 == a0) & (t1 == a1)
         t0 = np.where(valid, t0, 0.0)
         t1 = np.where(valid, t1, 0.0)
-        tc = np.where(unclipped, tstar, 0.5 * (t0 + t1))
         span = np.where(extent_only, length * np.abs(inv_c), t1 - t0)
 
         inv_a = 1.0 / np.where(valid, a_r, 1.0)
@@ -141,9 +224,11 @@ def beam_samples(a: np.ndarray, tmax: np.ndarray, w: np.ndarray, d: np.ndarray,
         # error e into sqrt(2 e) there
         x0 = np.where(t0 == k0, -1.0, np.clip((t0 - tstar) * xs, -1.0, 1.0))
         x1 = np.where(t1 == k1, 1.0, np.clip((t1 - tstar) * xs, -1.0, 1.0))
-        mean = tube_chord_mean(x0, x1, span * xs, box)
+        mean, offset, half = tube_chord_moments(x0, x1, span * xs, box)
         inv_sin = np.where(unclipped, inv_s, span * inv_a * mean / np.pi)
-        chord = np.where(unclipped, 0.0, 0.5 * span)
+        # clipped: the density's centroid and sqrt(3 variance) along the chord
+        tc = np.where(unclipped, tstar, 0.5 * (t0 + t1) + offset * span)
+        chord = np.where(unclipped, 0.0, half * span)
 
         px, py, pz = tc * ax, tc * ay, tc * az
         s = tc * cos_ad - dw

@@ -3,8 +3,9 @@
  *
  * bsl_beam_prepare() holds everything that depends on the segment alone, so a kernel that
  * loops over beams can compute it once per beam; bsl_beam_sample_k() does both steps.
- * kernel_model (0 box, 1 Epanechnikov) picks the tube whose chord integral becomes
- * inv_sin_theta where the chord is clipped; call sites pass a compile-time constant.
+ * kernel_model (0 box, 1 Epanechnikov) picks the tube whose density along a clipped chord
+ * gives inv_sin_theta (its integral), z, v, P (its centroid) and chord (sqrt(3) times its
+ * standard deviation); call sites pass a compile-time constant.
  * bsl_beam_sample() and bsl_beam_sample_prepared() are the Epanechnikov forms.
  * Branch-free in the lanes.  Lanes where hit is false hold finite values of no meaning.
  * v excludes a curved segment's v0 (the caller adds it).
@@ -56,12 +57,41 @@ BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx, float dy, float
     return b;
 }
 
-/* The mean over [x0, x1] (inside [-1, 1], the full tube chord) of the tube density across
- * the chord: 1 / sqrt(1 - x^2) for the box kernel, 2 sqrt(1 - x^2) for Epanechnikov.
+/* Taylor coefficients, in powers of h^2, of beamsl/geometry.py's CHORD_FUNCTIONS over
+ * their power of h: enough terms for float32 rounding on h in [0, pi/2]. */
+__constant float BSL_CHORD_A[6] = {
+    0.333333343f, -0.0333333351f, 0.00119047624f, -2.20458551e-05f, 2.50521083e-07f,
+    -1.92708516e-09f};
+__constant float BSL_CHORD_B[8] = {
+    0.666666687f, -0.13333334f, 0.0126984129f, -0.000705467362f, 2.56533585e-05f,
+    -6.57778457e-07f, 1.25291129e-08f, -1.84251669e-10f};
+__constant float BSL_CHORD_D[8] = {
+    0.266666681f, -0.0507936515f, 0.00423280429f, -0.000205226868f, 6.57778446e-06f,
+    -1.50349351e-07f, 2.57952326e-09f, -3.44798426e-11f};
+__constant float BSL_CHORD_F[9] = {
+    0.400000006f, -0.104761906f, 0.0134920636f, -0.00110870611f, 6.40023572e-05f,
+    -2.74317836e-06f, 9.07678768e-08f, -2.38863151e-09f, 5.11849695e-11f};
+__constant float BSL_CHORD_Q[10] = {
+    0.0761904791f, -0.0253968257f, 0.00415584398f, -0.000442027114f, 3.40541301e-05f,
+    -2.00981708e-06f, 9.41170413e-08f, -3.58639629e-09f, 1.13412599e-10f, -3.02440083e-12f};
+
+vfloat bsl_chord_series(vfloat h2, __constant const float *c, int n)
+{
+    vfloat r = VF(c[n - 1]);
+    for (int i = n - 2; i >= 0; --i)
+        r = r * h2 + c[i];
+    return r;
+}
+
+/* The tube density across the chord over [x0, x1] (inside [-1, 1], the full tube chord):
+ * 1 / sqrt(1 - x^2) for the box kernel, 2 sqrt(1 - x^2) for Epanechnikov.  Returns its
+ * mean; *offset is its centroid's distance from the interval's middle and *width sqrt(3)
+ * times its standard deviation, both over dx (0 and 1/2 for a constant density).
  * dx = x1 - x0 comes from the interval's length, never from subtracting x0 and x1 (their
- * absolute errors can dwarf dx for near-parallel pairs); see tube_chord_mean in
+ * absolute errors can dwarf dx for near-parallel pairs); see tube_chord_moments in
  * beamsl/geometry.py for the derivation.  One arctangent, of a ratio in [0, 1]. */
-vfloat bsl_tube_chord_mean(vfloat x0, vfloat x1, vfloat dx, int kernel_model)
+vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, int kernel_model,
+                              vfloat *offset, vfloat *width)
 {
     vfloat c0 = sqrt(fmax((1.0f - x0) * (1.0f + x0), VF(0.0f)));
     vfloat c1 = sqrt(fmax((1.0f - x1) * (1.0f + x1), VF(0.0f)));
@@ -77,11 +107,39 @@ vfloat bsl_tube_chord_mean(vfloat x0, vfloat x1, vfloat dx, int kernel_model)
     vfloat at = atan(z);
     vfloat atanc = select(at / select(VF(1.0f), z, z > 0.0f), 1.0f - z * z * (1.0f / 3.0f),
                           z < BSL_ATANC_SERIES);
-    vfloat dphi = select((M_PI_F - 2.0f * at) / fmax(dx, VF(BSL_TINY)),
-                         2.0f * ratio / select(VF(1.0f), opc, acute) * atanc, acute);
-    if (kernel_model == 0)
-        return dphi;
-    return (c0 * c1 - x0 * x1) * ratio + dphi;
+    vfloat slope = select((M_PI_F - 2.0f * at) / fmax(dx, VF(BSL_TINY)),
+                          2.0f * ratio / select(VF(1.0f), opc, acute) * atanc, acute);
+
+    /* h = dphi / 2; tau = h tan(phi_m) at the middle angle, |tau| <= h cot(h) */
+    vfloat h = 0.5f * slope * dx;
+    vfloat ch;
+    vfloat sh = sincos(h, &ch);
+    ch = fmax(ch, VF(0.0f));
+    vfloat sinc = select(sh / h, VF(1.0f), h == 0.0f);
+    vfloat h2 = h * h;
+    vfloat tan_m = sx / den;
+    vfloat lim = ch / sinc;
+    vfloat tau = fmin(fmax(tan_m * h, -lim), lim);
+    vfloat d = bsl_chord_series(h2, BSL_CHORD_D, 8);
+    vfloat mean, off, spread;
+    if (kernel_model == 0) {
+        off = tau * bsl_chord_series(h2, BSL_CHORD_A, 6) / (2.0f * sinc);
+        spread = (h2 + 3.0f * tau * tau) * d / (2.0f * sinc * sinc);
+        mean = slope;
+    } else {
+        vfloat b = bsl_chord_series(h2, BSL_CHORD_B, 8);
+        vfloat big = h2 + tau * tau;
+        vfloat m0 = big * b + 2.0f * sinc * ch;
+        off = tau * (big * bsl_chord_series(h2, BSL_CHORD_F, 9) - 2.0f * sinc * sinc * sinc)
+              / (6.0f * sinc * m0);
+        spread = big * (1.5f * big * bsl_chord_series(h2, BSL_CHORD_Q, 10) - d)
+                 / (sinc * sinc * m0);
+        vfloat cos2 = fmax(1.0f / (1.0f + tan_m * tan_m), sh * sh);
+        mean = slope * (h2 * b + 2.0f * cos2 * sinc * ch);
+    }
+    *offset = off;
+    *width = 0.5f * sqrt(fmax(1.0f + spread - 12.0f * off * off, VF(0.0f)));
+    return mean;
 }
 
 BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b,
@@ -145,9 +203,12 @@ BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tma
                            t0 == k0);
         vfloat x1 = select(clamp((t1 - tstar) * b.inv_r * xs, -1.0f, 1.0f), VF(1.0f),
                            t1 == k1);
-        vfloat mean = bsl_tube_chord_mean(x0, x1, sr * xs, kernel_model);
+        vfloat off, width;
+        vfloat mean = bsl_tube_chord_moments(x0, x1, sr * xs, kernel_model, &off, &width);
         s.inv_sin_theta = select(sr / an_v * mean * M_1_PI_F, inv_s, unclipped);
-        s.chord = select(0.5f * span, VF(0.0f), unclipped);
+        /* clipped: the density's centroid and sqrt(3 variance) along the chord */
+        s.chord = select(width * span, VF(0.0f), unclipped);
+        tc = select(tc + off * span, tstar, unclipped);
     }
 
     s.px = tc * ax;

@@ -20,8 +20,9 @@ Gauss-Legendre quadrature, through the *tube* whose perpendicular line integrals
 end, with the transmittances at every point. For an infinite beam and no extinction it
 equals Equation 3 at every angle, and without extinction docs/geometry.md's sample equals
 it for any beam; where the renderer differs from it the difference is the bias of a policy
-(the transmittances taken at one point of the chord, the kernel model the renderer passes
-to the geometry) and is measured, not hidden.
+(Equation 3's transmittances taken at the closest approach t* over a whole chord, the
+skewness term of the moment-matched average over a clipped one) and is measured, not
+hidden.
 
 ``laser_sum`` / ``laser_exact`` give the laser-in-fog identity: a collimated beam crossing
 a row of pixel rays, the row summed with each pixel's world width along the common
@@ -289,14 +290,18 @@ def _graded(t0: float, t1: float, rate: float) -> list[float]:
     return edges + [t1]
 
 
-def tube_ray(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: float,
-             tmax: float, sigma_t: np.ndarray, kernel: str) -> np.ndarray:
-    """int_0^tmax f(rho(t)) exp(-sigma_t s(t)) exp(-sigma_t t) dt over the tube (3,).
+def tube_nodes(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: float,
+               tmax: float, kernel: str, rate: float = 0.0
+               ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Quadrature over the part of the ray inside the finite tube: (t, weights, cos_ad,
+    dot(d, w)), ``weights @ g(t)`` ~ int f(rho(t)) g(t) dt for smooth g.
 
     ``a``: unit ray direction from the eye; ``w``: beam start minus eye; ``d``: unit beam
-    direction. Inside the tube ``t = t* + c sin(phi)`` makes the integrand smooth (the box
-    density's wall singularity cancels), so Gauss-Legendre panels in phi converge fast.
+    direction; ``rate``: the decay rate of g, which grades the panels. Inside the tube
+    ``t = t* + c sin(phi)`` makes the integrand smooth (the box density's wall singularity
+    cancels), so Gauss-Legendre panels in phi converge fast.
     """
+    none = (np.zeros(0), np.zeros(0), 0.0, 0.0)
     cad = float(a @ d)
     # a - (a.d) d as d x (a x d), with a x d = (a -+ d) x d: exact for (anti)parallel pairs
     a_p = np.cross(d, np.cross(a - math.copysign(1.0, cad) * d, d))
@@ -308,13 +313,13 @@ def tube_ray(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: floa
         ta, tb = wd / cad, (length + wd) / cad
         lo, hi = max(lo, min(ta, tb)), min(hi, max(ta, tb))
     elif not (length > 0.0 and 0.0 <= -wd <= length):
-        return np.zeros(3)
+        return none
     phi_lo = phi_hi = None
     if sin_t > _PARALLEL_SIN:
         tstar = float(a_p @ w_p) / (sin_t * sin_t)
         u2 = float(np.sum((w_p - tstar * a_p) ** 2))
         if u2 >= r * r:
-            return np.zeros(3)
+            return none
         c = math.sqrt(r * r - u2) / sin_t
         # an end on the tube wall is phi = -+pi/2 exactly (arcsin loses digits near 1)
         phi_lo = -0.5 * np.pi if tstar - c >= lo else None
@@ -323,11 +328,11 @@ def tube_ray(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: floa
     else:
         rho = float(np.linalg.norm(w_p))
         if rho >= r:
-            return np.zeros(3)
+            return none
     if not hi > lo:
-        return np.zeros(3)
-    edges = _graded(lo, hi, float(np.max(sigma_t)) * (1.0 + abs(cad)))
-    out = np.zeros(3)
+        return none
+    edges = _graded(lo, hi, rate)
+    ts, ws = [], []
     for e0, e1 in zip(edges[:-1], edges[1:]):
         if sin_t > _PARALLEL_SIN:
             p0 = phi_lo if (e0 == lo and phi_lo is not None) else math.asin(
@@ -341,15 +346,38 @@ def tube_ray(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: floa
                 dens = np.full_like(phi, 1.0 / (2.0 * np.pi * r * sin_t))
             else:
                 dens = 3.0 * sin_t * c * c * np.cos(phi) ** 2 / (2.0 * np.pi * r ** 3)
-            wts = (half[:, None] * _GL_W * dens).ravel()
-            t = (tstar + c * np.sin(phi)).ravel()
+            ws.append((half[:, None] * _GL_W * dens).ravel())
+            ts.append((tstar + c * np.sin(phi)).ravel())
         else:
             half = 0.5 * (e1 - e0)
-            t = 0.5 * (e0 + e1) + half * _GL_X
-            wts = half * _GL_W * _tube_density(kernel, r, rho)
-        s = t * cad - wd
-        out += wts @ np.exp(-np.multiply.outer(s + t, sigma_t))
-    return out
+            ts.append(0.5 * (e0 + e1) + half * _GL_X)
+            ws.append(half * _GL_W * _tube_density(kernel, r, rho))
+    return np.concatenate(ts), np.concatenate(ws), cad, wd
+
+
+def tube_ray(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: float,
+             tmax: float, sigma_t: np.ndarray, kernel: str) -> np.ndarray:
+    """int_0^tmax f(rho(t)) exp(-sigma_t s(t)) exp(-sigma_t t) dt over the tube (3,)
+    (``tube_nodes``)."""
+    sigma_t = np.asarray(sigma_t, dtype=np.float64)
+    rate = float(np.max(sigma_t)) * (1.0 + abs(float(a @ d)))
+    t, wts, cad, wd = tube_nodes(a, w, d, length, r, tmax, kernel, rate)
+    if t.size == 0:
+        return np.zeros(sigma_t.shape)
+    s = t * cad - wd
+    return wts @ np.exp(-np.multiply.outer(s + t, sigma_t))
+
+
+def tube_moments(a: np.ndarray, w: np.ndarray, d: np.ndarray, length: float, r: float,
+                 tmax: float, kernel: str) -> tuple[float, float, float]:
+    """(mass, centroid, variance) in t of the tube density along the ray inside the
+    finite tube (mass = int f(rho(t)) dt; zeros where the ray misses it)."""
+    t, wts, _, _ = tube_nodes(a, w, d, length, r, tmax, kernel)
+    mass = float(np.sum(wts))
+    if mass == 0.0:
+        return 0.0, 0.0, 0.0
+    mean = float(wts @ t) / mass
+    return mass, mean, float(wts @ (t - mean) ** 2) / mass
 
 
 def _phase(m: Medium) -> Any:
@@ -405,9 +433,11 @@ def sample_radiance(scene: Scene, extinction: bool = True) -> np.ndarray:
         sigma_s rho(theta) Phi k(u) inv_sin_theta exp(-sigma_t (v + z))
             * sinhc(sigma_t (1 - cos_theta) chord)
 
-    (z + v grows with slope 1 - cos_theta along the ray, so on a chord of half-length
-    ``chord`` the mean of exp(-sigma_t (z + v)) is the midpoint value times sinhc; chord is
-    0 where Equation 3 applies). ``extinction=False``: sigma_t = 0, the geometry alone.
+    (z + v grows with slope 1 - cos_theta along the ray; on a clipped chord z is the tube
+    density's centroid and ``chord`` sqrt(3) times its standard deviation, so this is the
+    density-weighted mean of exp(-sigma_t (z + v)) to second order, exactly where the density
+    is constant; chord is 0 where Equation 3 applies). ``extinction=False``: sigma_t = 0,
+    the geometry alone.
     """
     cam, b, m = scene.camera, scene.beams, scene.medium
     pos, dirs, tmax = _rays(cam)
@@ -689,8 +719,10 @@ def _world(offset: float) -> Scene:
     return offset_scene(base_scene(shader="world"), [offset, -0.5 * offset, 0.25 * offset])
 
 
-WINDOW = "clipped tube chord: its exact integral / k(u*)"
-MIDPOINT = "transmittance taken at one point of the chord"
+WINDOW = "clipped tube chord: its exact integral / k(u*), z at its density's centroid"
+MOMENTS = ("eye transmittance matched to the chord density's mean and variance "
+           "(the skewness term remains)")
+POINT = "Equation 3's transmittance at t* over the whole chord"
 EQ3 = "Equation 3 (tube chord inside the beam)"
 FRONT = "only the chord in front of the eye counts"
 TUBE = "tube integral"
@@ -724,49 +756,48 @@ def _zero_case(name: str, group: str, what: str, policy: str, build: Callable[[]
 
 
 # exact_tol: the measured bias (interpreter vs exact, peak-relative) with a 25% margin;
-# sample_tol: the same for sample_radiance (the transmittance averaged over the chord).
-# The box cases' exact_tol (0.83, 0.86) are loose because the renderers do not yet pass
-# the kernel model to the geometry: box scenes render with the Epanechnikov tube's
-# inv_sin_theta on clipped chords. With it passed they measure 0.051 and 0.041.
+# sample_tol: the same for sample_radiance (the float64 sample assembled in Python).
 CASES: tuple[Case, ...] = (
     _tube_case("parallel", "theta -> 0", "beam along the centre ray, 0.3 r from it", WINDOW,
-               lambda: near_parallel(0.0), 0.034, 0.028),
+               lambda: near_parallel(0.0), 4.6e-05, 4.6e-05),
     _tube_case("parallel-box", "theta -> 0", "as parallel, box kernel", WINDOW,
-               lambda: near_parallel(0.0, kernel="box"), 0.83, 0.074),
+               lambda: near_parallel(0.0, kernel="box"), 0.00021, 0.00021),
     _tube_case("parallel-on-axis", "theta -> 0", "centre ray on the beam axis", WINDOW,
-               lambda: near_parallel(0.0, offset=0.0), 0.038, 0.031),
+               lambda: near_parallel(0.0, offset=0.0), 5.7e-05, 5.7e-05),
     _tube_case("anti-parallel", "theta -> 0", "beam towards the eye along the centre ray",
-               WINDOW, lambda: near_parallel(0.0, backwards=True), 1.9e-05, 1.9e-05),
+               WINDOW, lambda: near_parallel(0.0, backwards=True), 1e-09, 1e-09),
     _tube_case("tilt-1e-7", "theta -> 0", "parallel tilted by 1e-7 rad", WINDOW,
-               lambda: near_parallel(1e-7), 0.034, 0.028),
+               lambda: near_parallel(1e-7), 4.6e-05, 4.6e-05),
     _tube_case("anti-tilt-1e-7", "theta -> 0", "anti-parallel tilted by 1e-7 rad", WINDOW,
-               lambda: near_parallel(1e-7, backwards=True), 1.9e-05, 1.9e-05),
+               lambda: near_parallel(1e-7, backwards=True), 1e-09, 1e-09),
     _tube_case("tilt-1e-3", "theta -> 0", "parallel tilted by 1e-3 rad", WINDOW,
-               lambda: near_parallel(1e-3), 0.035, 0.029),
+               lambda: near_parallel(1e-3), 4.8e-05, 4.8e-05),
     _tube_case("parallel-dense", "theta -> 0", "as parallel in fog (sigma_t ~ 0.3)",
-               f"{WINDOW}; {MIDPOINT}", lambda: near_parallel(0.0, medium=FOG_HG), 0.9, 0.24),
+               f"{WINDOW}; {MOMENTS}", lambda: near_parallel(0.0, medium=FOG_HG), 0.093,
+               0.093),
     _tube_case("vertical-90", "theta = 90", "vertical beams, level camera: centre row cos = 0",
                EQ3, _vertical, 0.0006, 0.0006),
     _tube_case("inside-radius", "camera in beam", "eye 0.4 r from the axis", FRONT,
-               lambda: _camera_inside("radius"), 0.00075, 0.00075),
+               lambda: _camera_inside("radius"), 1.5e-09, 1.5e-09),
     _tube_case("on-axis", "camera in beam", "eye on the axis, beam across the view", FRONT,
-               lambda: _camera_inside("axis"), 0.00075, 0.00075),
+               lambda: _camera_inside("axis"), 1.4e-09, 1.4e-09),
     _tube_case("at-start", "camera in beam", "beam starts at the eye", FRONT,
-               lambda: _camera_inside("start"), 0.031, 0.026),
+               lambda: _camera_inside("start"), 3.3e-05, 3.3e-05),
     _tube_case("at-start-box", "camera in beam", "beam starts at the eye, box kernel", FRONT,
-               lambda: _camera_inside("start", "box"), 0.86, 0.057),
+               lambda: _camera_inside("start", "box"), 0.00011, 0.00011),
     _tube_case("at-start-dense", "camera in beam", "beam starts at the eye, in fog",
-               f"{FRONT}; {MIDPOINT}", lambda: _camera_inside("start", medium=FOG), 0.8, 0.22),
+               f"{FRONT}; {MOMENTS}", lambda: _camera_inside("start", medium=FOG), 0.067,
+               0.067),
     _tube_case("at-start-along", "camera in beam", "starts at the eye along the view", FRONT,
-               lambda: _camera_inside("start-along"), 0.029, 0.023),
+               lambda: _camera_inside("start-along"), 3.3e-05, 3.3e-05),
     _tube_case("radius-1e3-inside", "camera in beam", "radius 1e3 around the eye", FRONT,
-               lambda: _camera_inside("huge"), 0.18, 0.079),
+               lambda: _camera_inside("huge"), 0.0027, 0.0027),
     _tube_case("crossing-plane", "camera plane", "from 3 behind to 7 in front, beside the eye",
-               FRONT, lambda: _camera_plane("crossing"), 0.068, 0.068),
-    _tube_case("crossing-oblique", "camera plane", "crosses the camera plane obliquely", FRONT,
-               lambda: _camera_plane("oblique"), 0.19, 0.19),
-    _tube_case("starts-behind", "camera plane", "starts 2 behind the eye", FRONT,
-               lambda: _camera_plane("behind-start"), 0.12, 0.12),
+               f"{FRONT}; {POINT}", lambda: _camera_plane("crossing"), 0.068, 0.068),
+    _tube_case("crossing-oblique", "camera plane", "crosses the camera plane obliquely",
+               f"{FRONT}; {POINT}", lambda: _camera_plane("oblique"), 0.19, 0.19),
+    _tube_case("starts-behind", "camera plane", "starts 2 behind the eye",
+               f"{FRONT}; {POINT}", lambda: _camera_plane("behind-start"), 0.12, 0.12),
     _zero_case("wholly-behind", "camera plane", "every point behind the eye", FRONT,
                lambda: _camera_plane("behind")),
     _zero_case("length-0", "length", "zero length, eye in its plane (cos = 0 rays)",
@@ -776,7 +807,7 @@ CASES: tuple[Case, ...] = (
     _tube_case("length-1e-6", "length", "1e-6 long, seen obliquely",
                f"{WINDOW}; interval = L / abs(cos)", lambda: _length("1e-6"), 1e-09, 1e-09),
     _tube_case("length-1e6-start", "length", "1e6 long, seen up to 5 from its start",
-               f"{EQ3}; {MIDPOINT}", lambda: _length("1e6-start"), 0.0027, 0.0027),
+               f"{EQ3}; {POINT}", lambda: _length("1e6-start"), 0.0027, 0.0027),
     _tube_case("length-1e6-middle", "length", "1e6 long, seen 5e5 along it", EQ3,
                lambda: _length("1e6-middle"), 1e-09, 1e-09),
     _twin_case("radius-1e-6", "radius", "base scene scaled by 10^-5.5 (r ~ 1e-6)",
@@ -799,12 +830,12 @@ CASES: tuple[Case, ...] = (
                lambda: _sigma(0.0, 0.0)),
     _tube_case("sigma-1e-6", "sigma_t", "sigma_t = 1e-6, long beams", EQ3,
                lambda: _sigma(1e-6, 0.0), 1e-09, 1e-09),
-    _tube_case("sigma-1", "sigma_t", "sigma_t = 1, long beams", f"{EQ3}; {MIDPOINT}",
+    _tube_case("sigma-1", "sigma_t", "sigma_t = 1, long beams", f"{EQ3}; {POINT}",
                lambda: _sigma(0.5, 0.5), 0.0034, 0.0034),
     _tube_case("sigma-1e2-near", "sigma_t", "sigma_t = 100, long beams scaled by 5e-3",
-               f"{EQ3}; {MIDPOINT}", lambda: _sigma(60.0, 40.0, 5e-3), 0.0017, 0.0017),
+               f"{EQ3}; {POINT}", lambda: _sigma(60.0, 40.0, 5e-3), 0.0017, 0.0017),
     _tube_case("sigma-1e4-near", "sigma_t", "sigma_t = 1e4, long beams scaled by 5e-5",
-               f"{EQ3}; {MIDPOINT}", lambda: _sigma(6e3, 4e3, 5e-5), 0.0017, 0.0017),
+               f"{EQ3}; {POINT}", lambda: _sigma(6e3, 4e3, 5e-5), 0.0017, 0.0017),
     _zero_case("sigma-1e4", "sigma_t", "sigma_t = 1e4 at z ~ 4: exp underflows in both",
                "exp(-x) underflows to exactly 0", lambda: _sigma(6e3, 4e3)),
     _zero_case("power-0", "power", "every power 0", "Equation 3", lambda: _power(0.0)),
@@ -821,7 +852,8 @@ CASES: tuple[Case, ...] = (
                "normalised after scaling by the largest component",
                lambda: _directions("tiny")),
     _tube_case("depth-inside-beam", "ray end", "a depth image ends rays inside beams",
-               f"the ray extent [0, tmax] clips the chord; {WINDOW}", _depth_scene, 0.0028, 0.0032),
+               f"the ray extent [0, tmax] clips the chord; {WINDOW}", _depth_scene, 0.00014,
+               0.00014),
 ) + tuple(
     Case(f"laser-{kernel[:3]}-{theta:g}", "laser in fog", f"{kernel}, theta = {theta:g} deg",
          "sum across the beam = sigma_s rho Phi T_b T_e / sin(theta)",

@@ -4,14 +4,16 @@ values and the exact tube integral, and the float32 OpenCL version against the r
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
 
 from beamsl.diagnostics import BeamslError
-from beamsl.geometry import beam_samples, tube_chord_mean
+from beamsl.geometry import CHORD_FUNCTIONS, beam_samples, chord_series, tube_chord_moments
+from beamsl.paths import RUNTIME_DIR
 from cl_util import build_kernel, run_kernel
-from numerics_cases import tube_ray
+from numerics_cases import tube_moments, tube_ray
 
 KERNELS = ("epanechnikov", "box")
 SCALAR_FIELDS = ("u", "v", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord")
@@ -42,6 +44,32 @@ def chord_antiderivative(kernel: str, x: float) -> float:
     return x * math.sqrt(1.0 - x * x) + math.asin(x)
 
 
+def chord_moment_antiderivatives(kernel: str, x: float) -> tuple[float, float, float]:
+    """Antiderivatives of g(x), x g(x), x^2 g(x), g the tube density across the chord
+    (box 1 / sqrt(1 - x^2), Epanechnikov 2 sqrt(1 - x^2)): for intervals where their
+    differences do not cancel."""
+    c = math.sqrt(1.0 - x * x)
+    if kernel == "box":
+        return math.asin(x), -c, 0.5 * (math.asin(x) - x * c)
+    return (x * c + math.asin(x), -2.0 / 3.0 * c ** 3,
+            0.25 * (math.asin(x) - x * c * (1 - 2 * x * x)))
+
+
+GL_X, GL_W = np.polynomial.legendre.leggauss(24)
+
+
+def density_moments(kernel: str, x0: float, x1: float) -> tuple[float, float]:
+    """(centroid - x0, variance) of g over [x0, x1] by Gauss-Legendre in phi = asin x, where
+    the integrands are trigonometric polynomials; x - x0 = 2 cos((phi + phi0) / 2)
+    sin((phi - phi0) / 2) keeps short intervals exact."""
+    p0, p1 = math.asin(x0), math.asin(x1)
+    phi = 0.5 * (p0 + p1) + 0.5 * (p1 - p0) * GL_X
+    w = GL_W * (1.0 if kernel == "box" else 2.0 * np.cos(phi) ** 2)
+    y = 2.0 * np.cos(0.5 * (phi + p0)) * np.sin(0.5 * (phi - p0))
+    mean = float(w @ y / w.sum())
+    return mean, float(w @ (y - mean) ** 2 / w.sum())
+
+
 # ------------------------------------------------------------------ float64 reference
 
 def test_perpendicular_crossing_by_hand() -> None:
@@ -62,11 +90,20 @@ def test_ray_end_clips_the_tube_chord(kernel: str) -> None:
     s = sample1((0, 0, -1), 9.5, (-5, 0.3, -10), (1, 0, 0), 10.0, 1.0, kernel)
     assert s["hit"]
     assert math.isclose(s["u"], 0.3, rel_tol=1e-15)
-    assert math.isclose(s["z"], 0.5 * (10.0 - a + 9.5), rel_tol=1e-15)
-    assert math.isclose(s["chord"], 0.5 * (9.5 - (10.0 - a)), rel_tol=1e-14)
     x1 = (9.5 - 10.0) / a
     expected = (chord_antiderivative(kernel, x1) - chord_antiderivative(kernel, -1.0)) / math.pi
     assert math.isclose(s["inv_sin_theta"], expected, rel_tol=1e-14)
+    # z and chord: the density's centroid on [10 - a, 9.5] and sqrt(3) times its deviation
+    g0, g1, g2 = (p - q for p, q in zip(chord_moment_antiderivatives(kernel, x1),
+                                        chord_moment_antiderivatives(kernel, -1.0)))
+    mean, var = g1 / g0, g2 / g0 - (g1 / g0) ** 2
+    assert math.isclose(s["z"], 10.0 + a * mean, rel_tol=1e-14)
+    assert math.isclose(s["chord"], a * math.sqrt(3.0 * var), rel_tol=1e-13)
+    assert math.isclose(s["v"], 5.0, rel_tol=1e-15)
+    np.testing.assert_allclose(s["p"], [0, 0, -s["z"]], rtol=1e-15)
+    # the box density peaks at the tube's wall, the Epanechnikov one on the axis
+    mid = 0.5 * (10.0 - a + 9.5)
+    assert (s["z"] < mid) if kernel == "box" else (s["z"] > mid)
     # the tube chord, not the slab 10 -+ r, decides the hit
     assert not sample1((0, 0, -1), 10.0 - a - 1e-9, (-5, 0.3, -10), (1, 0, 0), 10.0, 1.0,
                        kernel)["hit"]
@@ -187,26 +224,33 @@ def tricky_pairs(rng: np.random.Generator, n: int) -> list[tuple]:
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
-def test_kernel_times_inv_sin_is_the_tube_integral(kernel: str) -> None:
+def test_sample_is_the_tube_integral_and_its_moments(kernel: str) -> None:
     # without extinction k(u) inv_sin_theta is exactly the line integral through the tube
-    # whose side projection is k, clipped or not; hit is "the ray meets the finite tube"
+    # whose side projection is k, clipped or not; hit is "the ray meets the finite tube";
+    # on a clipped chord z is the density's centroid along the ray and chord sqrt(3) times
+    # its standard deviation
     worst: dict[str, float] = {}
+    moments: dict[str, float] = {}
     hits = clipped = 0
     for kind, a, tmax, w, d, length, r in tricky_pairs(np.random.default_rng(11), 1200):
         s = beam_samples(a, tmax, w, d, length, r, kernel=kernel)
-        exact = float(tube_ray(a, w, d, length, r, tmax, np.zeros(1), kernel)[0])
-        assert bool(s["hit"]) == (exact > 0.0), (kind, exact)
+        mass, mean, var = tube_moments(a, w, d, length, r, tmax, kernel)
+        assert bool(s["hit"]) == (mass > 0.0), (kind, mass)
         if not s["hit"]:
             continue
         hits += 1
-        clipped += bool(s["chord"] > 0.0)
         est = float(k1d(kernel, s["u"], r) * s["inv_sin_theta"])
-        worst[kind] = max(worst.get(kind, 0.0), abs(est / exact - 1.0))
+        worst[kind] = max(worst.get(kind, 0.0), abs(est / mass - 1.0))
+        if s["chord"] > 0.0:
+            clipped += 1
+            scale = float(np.linalg.norm(w) + r + s["z"])
+            err = max(abs(s["z"] - mean), abs(s["chord"] - math.sqrt(3.0 * var))) / scale
+            moments[kind] = max(moments.get(kind, 0.0), err)
     assert hits > 600 and clipped > 400
     # the reference loses ~1e-7 for tilts near 1e-9 (t* ~ 1e9 cancels in t* + c sin(phi))
-    assert worst["parallel"] < 5e-7, worst
+    assert worst["parallel"] < 5e-7 and moments["parallel"] < 5e-8, (worst, moments)
     for kind in ("inside", "ends", "oblique"):
-        assert worst[kind] < 1e-10, worst
+        assert worst[kind] < 1e-10 and moments[kind] < 1e-14, (worst, moments)
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
@@ -228,7 +272,16 @@ def test_parallel_limit_is_continuous(kernel: str) -> None:
     # larger tilts move the ray measurably (1e-7 rad: 1e-6 r over the chord)
     exact = [tube_ray(a[i], w, d, length, r, np.inf, np.zeros(1), kernel)[0] for i in (6, 7, 8)]
     np.testing.assert_allclose(weight[6:], exact, rtol=1e-7)
-    np.testing.assert_allclose(out["chord"], 0.5 * (length - 2.0), rtol=1e-9)
+    # the density is constant along a parallel ray: z and chord are the clipped chord's
+    # middle and half-length, exactly so below the switch (tilting by 1e-11 moves the
+    # centroid by ~1e-10, the density's slope along the ray times chord^2 / 3)
+    assert np.all(out["z"][:4] == 5.0) and np.all(out["chord"][:4] == 5.0)
+    np.testing.assert_allclose(out["z"][:6], 5.0, rtol=1e-10)
+    np.testing.assert_allclose(out["chord"][:6], 5.0, rtol=1e-15)
+    for i in (7, 8):   # (the reference's t* + c sin(phi) loses 3e-8 at 1e-9 rad)
+        _, mean, var = tube_moments(a[i], w, d, length, r, np.inf, kernel)
+        assert out["z"][i] == pytest.approx(mean, rel=1e-10)
+        assert out["chord"][i] == pytest.approx(math.sqrt(3 * var), rel=1e-9)
     assert out["u"][0] == pytest.approx(rho, rel=1e-15)
 
 
@@ -244,11 +297,13 @@ def test_near_parallel_is_bounded_and_continuous(kernel: str) -> None:
     assert np.all(out["hit"])
     np.testing.assert_allclose(out["sin_theta"], np.sin(angles), rtol=1e-12)
     s = np.sin(angles[1:])
-    t1 = np.minimum(18.0 / np.cos(angles[1:]), 1.0 / s)
-    np.testing.assert_allclose(out["z"][1:], 0.5 * t1, rtol=1e-12)
-    np.testing.assert_allclose(out["chord"][1:], 0.5 * t1, rtol=1e-12)
     assert np.all(out["u"] == 0.0)
     x1 = np.where(18.0 / np.cos(angles[1:]) < 1.0 / s, 18.0 * np.tan(angles[1:]), 1.0)
+    # x = t sin runs over [0, x1]: z and chord from the density's moments there
+    mom = np.array([density_moments(kernel, 0.0, x) for x in x1])
+    np.testing.assert_allclose(out["z"][1:], mom[:, 0] / s, rtol=1e-12)
+    np.testing.assert_allclose(out["chord"][1:], np.sqrt(3 * mom[:, 1]) / s, rtol=1e-12)
+    assert out["chord"][0] == 9.0
     g = np.array([chord_antiderivative(kernel, x) for x in x1])
     np.testing.assert_allclose(out["inv_sin_theta"][1:], g / (np.pi * s), rtol=1e-12)
     limit = (2.0 if kernel == "epanechnikov" else 1.0) * 18.0 / np.pi
@@ -270,17 +325,88 @@ def test_tube_chord_mean_against_the_antiderivative(box: bool) -> None:
     x1[10:20] = 1.0                              # one end on the wall
     keep = x1 - x0 > 1e-3                        # where the difference quotient is accurate
     g = np.vectorize(lambda x: chord_antiderivative("box" if box else "epanechnikov", x))
-    mean = tube_chord_mean(x0, x1, x1 - x0, box)
+    mean = tube_chord_moments(x0, x1, x1 - x0, box)[0]
     quotient = (g(x1) - g(x0)) / (x1 - x0)
     np.testing.assert_allclose(mean[keep], quotient[keep], rtol=1e-11)
     np.testing.assert_allclose(mean[:10], np.pi / 2, rtol=1e-15)
     # tiny intervals: the density itself, however far x0 is from 0
     x = rng.uniform(-0.99, 0.99, 1000)
     dens = 1 / np.sqrt(1 - x * x) if box else 2 * np.sqrt(1 - x * x)
-    np.testing.assert_allclose(tube_chord_mean(x, x, np.zeros_like(x), box), dens, rtol=1e-14)
+    np.testing.assert_allclose(tube_chord_moments(x, x, np.zeros_like(x), box)[0], dens,
+                               rtol=1e-14)
     # a shifted x0 (the error of a far-away t*) barely moves the mean of a tiny interval
-    np.testing.assert_allclose(tube_chord_mean(x + 1e-9, x + 1e-9, np.full_like(x, 1e-12), box),
-                               dens, rtol=1e-6)
+    np.testing.assert_allclose(
+        tube_chord_moments(x + 1e-9, x + 1e-9, np.full_like(x, 1e-12), box)[0], dens, rtol=1e-6)
+    # short intervals at the wall: the mean is the quotient of the antiderivative's
+    # difference, summed from the wall without cancellation
+    eps = 1.0 - (1.0 - np.geomspace(1e-14, 1e-2, 40))  # exactly the interval's width
+    phi0 = 2.0 * np.arcsin(np.sqrt(eps / 2.0))         # pi/2 - asin(1 - eps)
+    y = 2.0 * phi0                                     # phi0 - sin(phi0) cos(phi0) = j(y) / 2
+    j = y ** 3 / 6 * (1 - y * y / 20 * (1 - y * y / 42 * (1 - y * y / 72 * (1 - y * y / 110))))
+    exact = phi0 / eps if box else 0.5 * j / eps
+    np.testing.assert_allclose(tube_chord_moments(1.0 - eps, np.ones(40), eps, box)[0], exact,
+                               rtol=1e-9 if box else 1e-8)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_tube_chord_moments_against_quadrature(kernel: str) -> None:
+    box = kernel == "box"
+    rng = np.random.default_rng(5)
+    mid, width = rng.uniform(-1, 1, 3000), 10 ** rng.uniform(-6, 0.3, 3000)
+    x0, x1 = np.clip(mid - width / 2, -1, 1), np.clip(mid + width / 2, -1, 1)
+    x0[:300] = -1.0                              # an end on the wall
+    x1[300:600] = 1.0
+    dx = x1 - x0
+    _, offset, half = tube_chord_moments(x0, x1, dx, box)
+    ref = np.array([density_moments(kernel, a, b) for a, b in zip(x0, x1)])
+    np.testing.assert_allclose(offset, ref[:, 0] / dx - 0.5, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(half, np.sqrt(3 * ref[:, 1]) / dx, rtol=1e-10)
+    # hand values: a constant density (dx = 0), the whole chord (arcsine and semicircle
+    # laws: variance 1/2 and 1/4), and an interval at the wall, where the density grows
+    # like (1 - x)^(-1/2) or (1 - x)^(1/2): centroids 1/3 and 3/5 of the way from the
+    # wall, variances 4/45 and 12/175
+    zero = tube_chord_moments(x0[:50], x0[:50], np.zeros(50), box)
+    assert np.all(zero[1] == 0.0) and np.all(zero[2] == 0.5)
+    whole = tube_chord_moments(np.array([-1.0]), np.array([1.0]), np.array([2.0]), box)
+    assert whole[1][0] == 0.0
+    assert whole[2][0] == pytest.approx(math.sqrt(3 / 8 if box else 3 / 16), rel=1e-15)
+    eps = 1.0 - (1.0 - np.array([1e-13, 1e-10]))
+    wall = tube_chord_moments(1.0 - eps, np.ones(2), eps, box)
+    np.testing.assert_allclose(wall[1], 1 / 6 if box else -1 / 10, rtol=1e-6)
+    np.testing.assert_allclose(wall[2], math.sqrt(12 / 45 if box else 36 / 175), rtol=1e-6)
+    lower = tube_chord_moments(-np.ones(2), eps - 1.0, eps, box)
+    np.testing.assert_allclose(lower[1], -wall[1], rtol=1e-12)
+    # short intervals inside: offset = g'(x) / g(x) dx / 12, +- x / (1 - x^2) dx / 12
+    x = rng.uniform(-0.95, 0.95, 200)
+    small = tube_chord_moments(x - 5e-7, x + 5e-7, np.full(200, 1e-6), box)
+    slope = (1.0 if box else -1.0) * x / (1 - x * x) / 12 * 1e-6
+    np.testing.assert_allclose(small[1], slope, rtol=1e-5, atol=1e-16)
+    np.testing.assert_allclose(small[2], 0.5, rtol=1e-10)
+
+
+def test_chord_series_match_their_closed_forms() -> None:
+    h = np.linspace(0.4, math.pi / 2, 50)
+    for name, (parts, power) in CHORD_FUNCTIONS.items():
+        closed = sum(float(c) * h ** p * (np.sin(k * h) if trig == "sin" else np.cos(k * h))
+                     for c, p, trig, k in parts) / h ** power
+        coef = [float(c) for c in chord_series(name, 20)]
+        series = sum(c * h ** (2 * i) for i, c in enumerate(coef))
+        np.testing.assert_allclose(series, closed, rtol=1e-12, err_msg=name)
+
+
+def test_opencl_chord_coefficients_are_the_series() -> None:
+    # the float32 tables of runtime/beam_geometry.cl: the first n coefficients, rounded,
+    # with n enough that the next term is below float32 rounding at h = pi/2
+    text = (RUNTIME_DIR / "beam_geometry.cl").read_text()
+    tables = dict(re.findall(r"__constant float BSL_CHORD_(\w)\[\d+\] = \{([^}]*)\}", text))
+    assert sorted(tables) == sorted(name.upper() for name in CHORD_FUNCTIONS)
+    for name in CHORD_FUNCTIONS:
+        values = [np.float32(v.strip().rstrip("f")) for v in tables[name.upper()].split(",")]
+        exact = chord_series(name, len(values) + 1)
+        assert values == [np.float32(float(c)) for c in exact[:-1]], name
+        h2 = (math.pi / 2) ** 2
+        total = sum(float(c) * h2 ** i for i, c in enumerate(exact))
+        assert abs(float(exact[-1]) * h2 ** len(values)) < 2.0 ** -24 * abs(total), name
 
 
 def sinhc(x: np.ndarray) -> np.ndarray:
@@ -314,6 +440,34 @@ def test_chord_transmittance_is_exact_along_the_beam(kernel: str) -> None:
                 assert s["hit"] and s["chord"] > 0.0
                 assert chord_averaged_weight(s, kernel, r, sigma_t) == pytest.approx(
                     exact, rel=1e-12)
+
+
+# the largest skewness mu3 / var^1.5 of the tube density on a clipped interval: an
+# interval at the wall, where it grows like (1 - x)^(-1/2) (box) or (1 - x)^(1/2)
+SKEWNESS = {"box": (16 / 945) / (4 / 45) ** 1.5, "epanechnikov": (16 / 2625) / (12 / 175) ** 1.5}
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_chord_transmittance_is_third_order(kernel: str) -> None:
+    # in fog, the centroid and sqrt(3 var) chord match the density's mean and variance, so
+    # sinhc averages the eye transmittance exactly to second order in k = sigma_t (1 -
+    # cos_theta) 2 chord: the rest is the skewness term, k^3 |skew| / (6 12^1.5)
+    worst, hits = 0.0, 0
+    for kind, a, tmax, w, d, length, r in tricky_pairs(np.random.default_rng(12), 400):
+        s = sample1(a, tmax, w, d, length, r, kernel)
+        if not s["hit"] or s["chord"] == 0.0:
+            continue
+        for sigma_t in (0.01, 0.1, 0.5):
+            k = sigma_t * (1.0 - s["cos_theta"]) * 2.0 * s["chord"]
+            if k > 4.0:
+                continue
+            hits += 1
+            exact = float(tube_ray(a, w, d, length, r, tmax, np.array([sigma_t]), kernel)[0])
+            rel = abs(chord_averaged_weight(s, kernel, r, sigma_t) / exact - 1.0)
+            # (the reference carries ~1e-7 for near-parallel pairs)
+            bound = 5e-7 + k ** 3 * SKEWNESS[kernel] / (6 * 12 ** 1.5)
+            worst = max(worst, rel / bound)
+    assert hits > 300 and worst < 1.0, (hits, worst)
 
 
 # ------------------------------------------------------------------ OpenCL float32
@@ -564,8 +718,12 @@ def test_opencl_matches_float64_on_random_pairs(lanes: int, kernel: str) -> None
     assert err["hits"] > 10000 and err["clipped_pairs"] > 1000
     assert err["unexplained_disagreements"] == 0, err
     assert err["disagreements"] <= 10, err
+    assert err["raw_u"] < 2e-6, err
+    # the centroid (z, v, P) and chord move with where a clipped interval lies in the
+    # tube chord, which rounding of the inputs moves by up to 1e-4 of the scale on
+    # grazing pairs: judged against that conditioning
     for name in LENGTHS + ("p",):
-        assert err["raw_" + name] < 2e-6, err
+        assert err["excess_" + name] < 5e-7, err
     for name in ANGLES:
         assert err["raw_" + name] < 5e-7, err
     assert err["excess_weight"] < 2e-6, err
@@ -580,7 +738,7 @@ def test_opencl_matches_float64_on_hard_cases(lanes: int, kernel: str) -> None:
     assert err["hits"] > 800 and err["clipped_pairs"] > 400
     assert err["unexplained_disagreements"] == 0, err
     for name in LENGTHS + ("p",):
-        assert err["excess_" + name] < 2e-6, err
+        assert err["excess_" + name] < 5e-7, err
     for name in ANGLES:
         assert err["raw_" + name] < 5e-7, err
     assert err["excess_weight"] < 2e-6, err
@@ -662,15 +820,22 @@ def test_opencl_camera_inside_matches_the_tube_integral(lanes: int) -> None:
     t32 = tmax.astype(np.float32).astype(np.float64)
     for kernel in KERNELS:
         out, hit = run_cl(lanes, a32, t32, b32, kernel)
-        worst, n = 0.0, 0
+        worst = moments = 0.0
+        n = 0
         for i, b in enumerate(b32):
             for j in range(RAYS_PER_BEAM):
-                exact = tube_ray(a32[i, j], b[0:3], b[3:6], b[6], b[7], t32[i, j],
-                                 np.zeros(1), kernel)[0]
-                assert (hit[i, j] != 0) == (exact > 0), (kernel, i, j)
-                if exact == 0:
+                mass, mean, var = tube_moments(a32[i, j], b[0:3], b[3:6], b[6], b[7],
+                                               t32[i, j], kernel)
+                assert (hit[i, j] != 0) == (mass > 0), (kernel, i, j)
+                if mass == 0:
                     continue
                 n += 1
                 est = k1d(kernel, out["u"][i, j], b[7]) * out["inv_sin_theta"][i, j]
-                worst = max(worst, abs(est / exact - 1.0))
-        assert n > 300 and worst < 5e-5, (kernel, n, worst)
+                worst = max(worst, abs(est / mass - 1.0))
+                if out["chord"][i, j] > 0:
+                    scale = np.linalg.norm(b[0:3]) + b[7] + mean
+                    moments = max(moments, abs(out["z"][i, j] - mean) / scale,
+                                  abs(out["chord"][i, j] - math.sqrt(3 * var)) / scale)
+        # z and chord within 3e-6 of the scale (measured 2.1e-6: grazing rays, where float32
+        # rounding moves the clipped interval within the tube chord)
+        assert n > 300 and worst < 5e-5 and moments < 3e-6, (kernel, n, worst, moments)

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 import beamsl
 import numerics_cases as nc
-from beamsl import BeamslError
+from beamsl import BeamslError, CompileError
 from beamsl.debugnan import explain_nan
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "numerics.md"
@@ -75,19 +75,19 @@ def test_inverse_sine_is_the_tube_chord_integral(angle: float) -> None:
     for inv in (row.inv_sin_epa, row.inv_sin_box):
         assert inv <= row.inv_sin * (1 + 1e-12)
     assert row.kernel_vs_interp <= 1e-5
-    # the sample with the chord-averaged transmittance is the tube integral at every
-    # angle up to the transmittance's variation over the chord: on a clipped chord only
-    # through the density varying along it (7e-7 at 0.01 rad), on Equation 3's full chord
-    # (chord = 0) 1.1e-5 at 0.02 rad; the render, which takes the transmittance at the
-    # midpoint of clipped chords too, is off by at most sinhc(sigma_t (1 - cos) L / 2) - 1
-    # = 1.7e-5
-    assert row.epa_over_exact == pytest.approx(1.0, abs=2e-5)
+    # the sample with the transmittance averaged over the chord is the tube integral at
+    # every angle up to the transmittance's variation over the chord: on Equation 3's full
+    # chord (chord = 0, the transmittance at t*) 1.1e-5 (Epanechnikov) and 2.3e-5 (box) at
+    # 0.02 rad; on a clipped chord, where z is the density's centroid and chord sqrt(3)
+    # times its deviation, only the skewness term (2e-12 at 0.01 rad, was 7e-7 with the
+    # chord's middle and half-length); the render computes the same product
+    assert row.epa_over_exact == pytest.approx(1.0, abs=1.5e-5)
     assert row.box_over_exact == pytest.approx(1.0, abs=3e-5)
     half_chord = nc.BIAS_RADIUS * math.sqrt(1 - nc.BIAS_Q ** 2) / max(math.sin(angle), 1e-300)
     if 2 * half_chord > nc.BIAS_LENGTH:   # clipped by the beam's ends
-        assert row.epa_over_exact == pytest.approx(1.0, abs=1e-6)
-        assert row.box_over_exact == pytest.approx(1.0, abs=1e-6)
-    assert row.render_over_exact == pytest.approx(1.0, abs=2e-5)
+        assert row.epa_over_exact == pytest.approx(1.0, abs=3e-12)
+        assert row.box_over_exact == pytest.approx(1.0, abs=3e-12)
+    assert row.render_over_exact == pytest.approx(row.epa_over_exact, abs=1e-12)
     if 2 * nc.BIAS_RADIUS / max(math.sin(angle), 1e-300) < 0.5 * nc.BIAS_LENGTH:
         # the tube chord lies inside the beam: Equation 3 (1/sin_t, exactly so in
         # test_geometry; here against sin(angle), which differs from sin_t in the last bit)
@@ -204,14 +204,27 @@ def test_explain_nan_reports_an_overflowing_product() -> None:
     assert rep.value == math.inf
 
 
-def test_float_literal_beyond_float32_is_infinity_in_the_kernel() -> None:
-    sh = beamsl.compile("shader p()\n{\n    ft *= 1e39 * (1.0 + u);\n}\n", filename="big.bsl")
+def test_float_literal_beyond_float32_is_a_compile_error() -> None:
+    # 1e39 would round to infinity in the float32 kernel: the front end refuses it (E007)
+    # and names the literal; the same value from Python (a parameter, sigma_s, a power, a
+    # position) is refused by the host before any kernel (REJECTIONS, '*-1e39')
+    with pytest.raises(CompileError) as info:
+        beamsl.compile("shader p()\n{\n    ft *= 1e39 * (1.0 + u);\n}\n", filename="big.bsl")
+    (diag,) = info.value.diagnostics
+    assert (diag.code, diag.severity) == ("E007", "error")
+    assert (diag.span.file, diag.span.line, diag.span.col) == ("big.bsl", 3, 11)
+    assert "'1e39'" in diag.message
+    assert {"param-float-1e39", "medium-sigma-s-1e39", "beam-power-1e39",
+            "camera-position-1e39"} <= {r.name for r in nc.REJECTIONS}
+    # the largest float32 is a valid literal, and its product overflows only at run time
+    sh = beamsl.compile("shader p()\n{\n    ft *= 3.4028234e38 * (2.0 + u);\n}\n",
+                        filename="edge.bsl")
     beams, cam = _nan_scene()
     img = beamsl.render(sh, beams, cam, nc.FOG).image
     lit = beamsl.render(nc.shader("physical"), beams, cam, nc.FOG).image > 0
     assert lit.any() and not np.isfinite(img[lit]).any() and np.all(img[~lit] == 0)
     rep = explain_nan(sh, beams, cam, nc.FOG)
-    assert rep is not None and (rep.file, rep.line) == ("big.bsl", 3)
+    assert rep is not None and (rep.file, rep.line) == ("edge.bsl", 3)
 
 
 def test_explain_nan_is_none_for_a_finite_render() -> None:
