@@ -76,15 +76,25 @@ def get_context(device: str | None = None) -> Any:
     return ctx
 
 
+def build_options(ctx: Any) -> list[str]:
+    """BUILD_OPTIONS, plus BSL_INLINE_BUILTINS on PoCL: its builtin library is not inlined,
+    so the runtime spells the hot builtins inline itself (runtime/prelude.cl)."""
+    opts = list(BUILD_OPTIONS)
+    if "Portable Computing Language" in ctx.devices[0].platform.name:
+        opts.append("-DBSL_INLINE_BUILTINS")
+    return opts
+
+
 def build_program(ctx: Any, source: str) -> Any:
     """Build (or fetch from the in-process cache) the program for ``source``."""
     import pyopencl as cl
-    key = hashlib.sha256((source + repr(BUILD_OPTIONS) + repr(ctx.devices[0].name)).encode()
+    options = build_options(ctx)
+    key = hashlib.sha256((source + repr(options) + repr(ctx.devices[0].name)).encode()
                          ).hexdigest()
     prg = _PROGRAMS.get(key)
     if prg is None:
         try:
-            prg = cl.Program(ctx, source).build(options=BUILD_OPTIONS)
+            prg = cl.Program(ctx, source).build(options=options)
         except cl.RuntimeError as exc:
             raise BeamslError(f"OpenCL build failed (a beamsl bug; please report it):\n{exc}") \
                 from None
@@ -198,6 +208,10 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     kern.set_args(*args)
     ntiles = tiles_x * tiles_y
     per_tile = ks.items_per_tile
+    # one tile per work-group: PoCL then balances tiles over its threads (its own choice,
+    # e.g. 2048, gives 2 work-groups per launch) and builds one binary per kernel, not one
+    # per launch size
+    local = (per_tile,) if per_tile <= ctx.devices[0].max_work_group_size else None
     # launch in slices so a progress bar can move and no launch runs for minutes
     slice_tiles = max(1, min(ntiles, 256))
     t_r = time.perf_counter()
@@ -205,7 +219,7 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     while done < ntiles:
         count = min(slice_tiles, ntiles - done)
         kern.set_arg(4, np.int32(done))
-        cl.enqueue_nd_range_kernel(queue, kern, (count * per_tile,), None)
+        cl.enqueue_nd_range_kernel(queue, kern, (count * per_tile,), local)
         queue.finish()
         done += count
         progress(done, ntiles, t_r, options.progress and time.perf_counter() - t0 > 1.0)

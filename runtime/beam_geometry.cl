@@ -37,7 +37,7 @@ typedef struct {
 #define BSL_ATANC_SERIES 1e-3f /* below it atan(y)/y is 1 - y^2/3 to float32 rounding */
 #define BSL_TINY 1e-30f
 
-BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx, float dy, float dz,
+BSL_FORCE_INLINE BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx, float dy, float dz,
                          float len, float radius)
 {
     BslBeam b;
@@ -75,7 +75,7 @@ __constant float BSL_CHORD_Q[10] = {
     0.0761904791f, -0.0253968257f, 0.00415584398f, -0.000442027114f, 3.40541301e-05f,
     -2.00981708e-06f, 9.41170413e-08f, -3.58639629e-09f, 1.13412599e-10f, -3.02440083e-12f};
 
-vfloat bsl_chord_series(vfloat h2, __constant const float *c, int n)
+BSL_FORCE_INLINE vfloat bsl_chord_series(vfloat h2, __constant const float *c, int n)
 {
     vfloat r = VF(c[n - 1]);
     for (int i = n - 2; i >= 0; --i)
@@ -90,13 +90,13 @@ vfloat bsl_chord_series(vfloat h2, __constant const float *c, int n)
  * dx = x1 - x0 comes from the interval's length, never from subtracting x0 and x1 (their
  * absolute errors can dwarf dx for near-parallel pairs); see tube_chord_moments in
  * beamsl/geometry.py for the derivation.  One arctangent, of a ratio in [0, 1]. */
-vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, int kernel_model,
+BSL_FORCE_INLINE vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, int kernel_model,
                               vfloat *offset, vfloat *width)
 {
-    vfloat c0 = sqrt(fmax((1.0f - x0) * (1.0f + x0), VF(0.0f)));
-    vfloat c1 = sqrt(fmax((1.0f - x1) * (1.0f + x1), VF(0.0f)));
+    vfloat c0 = BSL_VSQRT(fmax((1.0f - x0) * (1.0f + x0), VF(0.0f)));
+    vfloat c1 = BSL_VSQRT(fmax((1.0f - x1) * (1.0f + x1), VF(0.0f)));
     vfloat csum = c0 + c1;
-    vfloat floor_ = sqrt(dx * (2.0f - fmin(dx, VF(2.0f))));
+    vfloat floor_ = BSL_VSQRT(dx * (2.0f - fmin(dx, VF(2.0f))));
     vfloat den = fmax(fmax(csum, floor_), VF(BSL_TINY));
     vfloat sx = x0 + x1;
     vfloat ratio = 0.5f * csum + sx * sx / (2.0f * den);       /* sin(dphi) / dx */
@@ -142,7 +142,7 @@ vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, int kernel_model,
     return mean;
 }
 
-BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b,
+BSL_FORCE_INLINE BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b,
                                      int kernel_model)
 {
     BslSample s;
@@ -157,7 +157,7 @@ BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tma
     vfloat sin2 = cx * cx + cy * cy + cz * cz;
     vint has_k = sin2 > BSL_SIN_EPS2;
     /* the floor keeps sin_t = sin2 * inv_s finite and exact down to sin_t ~ 3e-19 */
-    vfloat inv_s = rsqrt(fmax(sin2, VF(BSL_SIN2_FLOOR)));
+    vfloat inv_s = BSL_VRSQRT(fmax(sin2, VF(BSL_SIN2_FLOOR)));
     vfloat sin_t = sin2 * inv_s;
     vfloat tstar = select(VF(0.0f), (b.mx * cx + b.my * cy + b.mz * cz) * (inv_s * inv_s),
                           has_k);
@@ -167,7 +167,7 @@ BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tma
     vfloat q = u * b.inv_r;
     vfloat an2 = (1.0f - q) * (1.0f + q);
     vint in_tube = an2 > 0.0f;
-    vfloat an = sqrt(fmax(an2, VF(0.0f)));       /* a / r, a = sqrt(r^2 - u^2) */
+    vfloat an = BSL_VSQRT(fmax(an2, VF(0.0f)));       /* a / r, a = sqrt(r^2 - u^2) */
     vfloat h = (b.radius * an) * inv_s;
     vfloat k0 = select(VF(-BSL_T_BIG), tstar - h, has_k);
     vfloat k1 = select(VF(BSL_T_BIG), tstar + h, has_k);
@@ -225,12 +225,12 @@ BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tma
     return s;
 }
 
-BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b)
+BSL_FORCE_INLINE BslSample bsl_beam_sample_prepared(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b)
 {
     return bsl_beam_sample_prepared_k(ax, ay, az, tmax, b, 1);
 }
 
-BslSample bsl_beam_sample_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
+BSL_FORCE_INLINE BslSample bsl_beam_sample_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
                             float wx, float wy, float wz, float dx, float dy, float dz,
                             float len, float radius, int kernel_model)
 {
@@ -239,7 +239,7 @@ BslSample bsl_beam_sample_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
                                       kernel_model);
 }
 
-BslSample bsl_beam_sample(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
+BSL_FORCE_INLINE BslSample bsl_beam_sample(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
                           float wx, float wy, float wz, float dx, float dy, float dz,
                           float len, float radius)
 {

@@ -2,6 +2,41 @@
  * division by zero gives 0, sqrt/log/pow/acos never produce NaN from a legal float,
  * exp saturates.  Each function exists for scalars (_s) and lanes (_v).
  */
+/* exp(x) without a library call (Cephes expf: Cody-Waite reduction, degree-6 polynomial,
+ * within 2 ulp); 0 below ln(FLT_MIN), where expf goes subnormal; NaN stays NaN.  Used
+ * where the prelude sets BSL_POLY_EXP (PoCL, which does not inline its exp). */
+#define BSL_EXP_POLY_TEMPLATE(T, IT, SFX, BC, TO_INT, AS_FLOAT)                         \
+inline T bsl_exp_poly##SFX(T x) {                                                       \
+    const T xc = select(x, BC(-87.33654f), (IT)(x < BC(-87.33654f)));                   \
+    const T n = (xc * BC(1.44269504088896341f) + BC(12582912.0f)) - BC(12582912.0f);    \
+    T r = xc - n * BC(0.693359375f);                                                    \
+    r = r + n * BC(2.12194440e-4f);                                                     \
+    T p = BC(1.9875691500e-4f);                                                         \
+    p = p * r + BC(1.3981999507e-3f);                                                   \
+    p = p * r + BC(8.3334519073e-3f);                                                   \
+    p = p * r + BC(4.1665795894e-2f);                                                   \
+    p = p * r + BC(1.6666665459e-1f);                                                   \
+    p = p * r + BC(5.0000001201e-1f);                                                   \
+    p = p * r * r + r + BC(1.0f);                                                       \
+    const T y = p * AS_FLOAT((TO_INT(n) + (IT)(127)) << 23);                            \
+    return select(y, BC(0.0f), (IT)(x < BC(-87.33654f)));                               \
+}
+#ifdef BSL_POLY_EXP
+#define BSL_EXP_SCALAR_(x) (x)
+#define BSL_EXP_TO_INT_(x) ((int)(x))
+BSL_EXP_POLY_TEMPLATE(float, int, _s, BSL_EXP_SCALAR_, BSL_EXP_TO_INT_, as_float)
+#define BSL_EXP_IMPL_s bsl_exp_poly_s
+#if BSL_LANES > 1
+BSL_EXP_POLY_TEMPLATE(vfloat, vint, _v, VF, BSL_CONVERT_VINT, BSL_AS_VFLOAT)
+#define BSL_EXP_IMPL_v bsl_exp_poly_v
+#endif
+#else
+#define BSL_EXP_IMPL_s exp
+#define BSL_EXP_IMPL_v exp
+#endif
+#define BSL_SQRT_s sqrt
+#define BSL_SQRT_v BSL_VSQRT
+
 #define BSL_MATH_TEMPLATE(T, IT, SFX, BC)                                              \
 inline T bsl_div##SFX(T a, T b) { return select(a / b, BC(0.0f), (IT)(b == BC(0.0f))); }  \
 inline T bsl_fmod##SFX(T a, T b) { return select(fmod(a, b), BC(0.0f), (IT)(b == BC(0.0f))); } \
@@ -11,14 +46,14 @@ inline T bsl_mod##SFX(T a, T b) {                                               
     r = select(r, r + b, (IT)((r != BC(0.0f)) & ((r < BC(0.0f)) != (b < BC(0.0f)))));  \
     return select(r, BC(0.0f), (IT)(b == BC(0.0f)));                                   \
 }                                                                                      \
-inline T bsl_sqrt##SFX(T x) { return sqrt(fmax(x, BC(0.0f))); }                        \
+inline T bsl_sqrt##SFX(T x) { return BSL_SQRT##SFX(fmax(x, BC(0.0f))); }                        \
 inline T bsl_inversesqrt##SFX(T x) {                                                   \
     return select(BC(0.0f), rsqrt(fmax(x, BC(BSL_FLT_MIN))), (IT)(x > BC(0.0f)));      \
 }                                                                                      \
 inline T bsl_log##SFX(T x) { return log(fmax(x, BC(BSL_FLT_MIN))); }                   \
 inline T bsl_log2##SFX(T x) { return log2(fmax(x, BC(BSL_FLT_MIN))); }                 \
 inline T bsl_log10##SFX(T x) { return log10(fmax(x, BC(BSL_FLT_MIN))); }               \
-inline T bsl_exp##SFX(T x) { return exp(fmin(x, BC(88.0f))); }                         \
+inline T bsl_exp##SFX(T x) { return BSL_EXP_IMPL##SFX(fmin(x, BC(88.0f))); }                         \
 inline T bsl_exp2##SFX(T x) { return exp2(fmin(x, BC(126.95716f))); }  /* 88 / ln 2 */ \
 inline T bsl_acos##SFX(T x) { return acos(clamp(x, BC(-1.0f), BC(1.0f))); }            \
 inline T bsl_asin##SFX(T x) { return asin(clamp(x, BC(-1.0f), BC(1.0f))); }            \

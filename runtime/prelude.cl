@@ -104,3 +104,57 @@ typedef uint16 vuint;
 /* Scalar float32 constants used by the defined-edge math semantics. */
 #define BSL_FLT_MAX 3.402823466e+38f
 #define BSL_FLT_MIN 1.175494351e-38f
+
+#if BSL_LANES == 1
+#define BSL_AS_VFLOAT(x) as_float(x)
+#elif BSL_LANES == 4
+#define BSL_AS_VFLOAT(x) as_float4(x)
+#elif BSL_LANES == 8
+#define BSL_AS_VFLOAT(x) as_float8(x)
+#else
+#define BSL_AS_VFLOAT(x) as_float16(x)
+#endif
+
+/* Inline spellings of the builtins on the beam loop's path, for PoCL (the host defines
+ * BSL_INLINE_BUILTINS there).  PoCL links its builtin library without inlining it, so on
+ * a CPU every vector select/fmin/fmax/fabs/clamp/any/sqrt/exp is an out-of-line call, and
+ * as x86-64 has no callee-saved vector registers each call spills every live vfloat.
+ * Semantics are unchanged except for NaN operands of fmin/fmax (these propagate a NaN
+ * first operand, as beamsl/semantics.py does).  BSL_VSQRT is LLVM's sqrt intrinsic. */
+#if defined(BSL_INLINE_BUILTINS) && defined(__clang__)
+#undef select
+#undef fmin
+#undef fmax
+#undef clamp
+#undef fabs
+#define select(a, b, c) ((c) ? (b) : (a))
+#define fmin(a, b) ((b) < (a) ? (b) : (a))
+#define fmax(a, b) ((b) > (a) ? (b) : (a))
+#define clamp(x, lo, hi) fmin(fmax((x), (lo)), (hi))
+#if __has_builtin(__builtin_elementwise_abs)
+#define fabs(x) __builtin_elementwise_abs(x)
+#endif
+#if BSL_LANES > 1 && __has_builtin(__builtin_reduce_or)
+#undef BSL_ANY
+#undef BSL_ALL
+#define BSL_ANY(m) (__builtin_reduce_or(m) < 0)
+#define BSL_ALL(m) (__builtin_reduce_and(m) < 0)
+#endif
+#if BSL_LANES == 1
+vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.f32");
+#elif BSL_LANES == 4
+vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v4f32");
+#elif BSL_LANES == 8
+vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v8f32");
+#else
+vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v16f32");
+#endif
+#define BSL_VSQRT(x) bsl_llvm_vsqrt(x)
+#define BSL_VRSQRT(x) (1.0f / bsl_llvm_vsqrt(x))
+#define BSL_FORCE_INLINE inline __attribute__((always_inline))
+#define BSL_POLY_EXP 1
+#else
+#define BSL_VSQRT(x) sqrt(x)
+#define BSL_VRSQRT(x) rsqrt(x)
+#define BSL_FORCE_INLINE inline
+#endif
