@@ -18,6 +18,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pyopencl as cl
 
+from cl_util import cl_context, cl_queue
 import beamsl
 from beamsl import ast as A
 from beamsl.codegen_cl import CodeGen, read_runtime
@@ -170,18 +171,6 @@ def specialisation_for(shader: Shader, params: Mapping[str, Any] | None,
     return Specialisation(params={k: v for k, v in values.items() if k not in interactive},
                           scene=dict(scene if scene is not None else scene_values()),
                           interactive=interactive)
-
-
-@lru_cache(maxsize=1)
-def cl_context() -> cl.Context:
-    """One OpenCL context for the test session."""
-    return cl.create_some_context(interactive=False)
-
-
-@lru_cache(maxsize=1)
-def cl_queue() -> cl.CommandQueue:
-    """The queue of ``cl_context()``."""
-    return cl.CommandQueue(cl_context())
 
 
 @lru_cache(maxsize=256)
