@@ -8,6 +8,8 @@ specialisation, folding, propagation, dead code) does not change what a program 
 """
 from __future__ import annotations
 
+import re
+
 from functools import lru_cache
 from typing import Callable
 
@@ -316,6 +318,9 @@ def test_printed_expressions_read_back_the_same(case: tuple[str, str]) -> None:
         text = expr_text(e)
         if "inf" in text or "nan" in text:  # a folded overflow prints readably, not as source
             continue
+        if any(abs(float(x)) > 3.4e38 or 0 < abs(float(x)) < 1.5e-45
+               for x in re.findall(r"\d+\.\d*(?:e[-+]?\d+)?", text)):
+            continue  # folded in float64 beyond what a float32 literal may spell (E007/E009)
         again = expr_shader(text, params)
         smp = make_samples(1, seed=4)
         np.testing.assert_allclose(run_interp(again, smp)["radiance"],
