@@ -19,16 +19,15 @@ from . import ast as A
 from .beams import Beams, Segments
 from .camera import Camera
 from .compiler import Shader
-from .fold import fold
 from .geometry import beam_samples
 from .interp import Frame, Interpreter
 from .medium import Medium
+from .render_interp import SAMPLE_NAMES, sample_env, segment_attributes
 from .render import (RenderOptions, RenderResult, render, resolve_params, resolve_textures,
                      scene_globals)
 from .types import Type
 
 _FLOATS = (Type.FLOAT, Type.COLOR, Type.VECTOR)
-_SAMPLE_NAMES = ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord")
 
 
 @dataclass
@@ -117,26 +116,9 @@ def _sample_env(shader: Shader, seg: Segments, camera: Camera, medium: Medium,
     tmax = camera.ray_tmax()[y, x]
     smp = beam_samples(a, tmax, seg.start[i], seg.direction[i], seg.length[i], seg.radius[i],
                        kernel=options.kernel)
-    env: dict[str, Any] = dict(scene_globals(medium, options))
-    for name in _SAMPLE_NAMES:
-        env[name] = smp[name].reshape(1)
-    env["v"] = (smp["v"] + seg.v0[i]).reshape(1)
-    env["P"] = (smp["p"] + cam).reshape(3, 1)
-    env["I"] = a.reshape(3, 1)
-    env["beamID"] = np.array([seg.beam_id[i]], dtype=np.int64)
-    env["power"] = seg.power[i].reshape(3, 1)
-    env["radius"] = seg.radius[i].reshape(1)
-    env["length"] = seg.total_length[i].reshape(1)
-    env["beam_dir"] = seg.direction[i].reshape(3, 1)
-    env["beam_start"] = (seg.beam_start[i] + cam).reshape(3, 1)
-    for p in shader.decl.params:
-        if not p.is_attribute:
-            continue
-        if p.name in seg.attributes:
-            val = np.asarray(seg.attributes[p.name], dtype=np.float64)[i]
-        else:
-            val = np.asarray(fold(p.default), dtype=np.float64)
-        env[p.name] = val.reshape(3, 1) if np.size(val) == 3 else np.reshape(val, 1)
+    at = {k: np.reshape(smp[k], (1,) + np.shape(smp[k])) for k in (*SAMPLE_NAMES, "v", "p")}
+    env = sample_env(scene_globals(medium, options), at, a[None], seg, np.array([i]), cam,
+                     segment_attributes(shader, seg))
     for k, v in env.items():
         if not isinstance(v, str) and np.asarray(v).dtype.kind == "f":
             env[k] = _round32(v)

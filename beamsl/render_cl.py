@@ -253,13 +253,8 @@ def _subset(seg: Any, keep: np.ndarray) -> Any:
 
 
 def _fill_default_attributes(shader: Shader, seg: Any) -> None:
-    from .fold import fold
-    n = len(seg.radius)
-    for p in shader.decl.params:
-        if p.is_attribute and p.name not in seg.attributes:
-            v = np.asarray(fold(p.default), dtype=np.float64).reshape(-1)
-            seg.attributes[p.name] = np.broadcast_to(v, (n, v.size)).squeeze(-1) if v.size == 1 \
-                else np.broadcast_to(v, (n, v.size))
+    from .render_interp import segment_attributes
+    seg.attributes.update(segment_attributes(shader, seg))
 
 
 def _scalar(key: str, values: Mapping[str, Any], scene: Mapping[str, Any], ct: str) -> Any:

@@ -29,7 +29,7 @@ def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     npix, nseg = dirs.shape[0], len(seg.radius)
     interp = Interpreter(shader.program, values, textures)
     scene = scene_globals(medium, options)
-    attrs = _attributes(shader, seg)
+    attrs = segment_attributes(shader, seg)
     out = np.zeros((npix, 3), dtype=np.float64)
     step = max(1, PAIRS_PER_CHUNK // max(nseg, 1))
     hits = 0
@@ -42,20 +42,8 @@ def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
         if pi.size == 0:
             continue
         hits += pi.size
-        env: dict[str, Any] = dict(scene)
-        for name in ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord"):
-            env[name] = smp[name][pi, si]
-        env["v"] = smp["v"][pi, si] + seg.v0[si]
-        env["P"] = (smp["p"][pi, si] + cam).T
-        env["I"] = dirs[p0 + pi].T
-        env["beamID"] = seg.beam_id[si].astype(np.int64)
-        env["power"] = seg.power[si].T
-        env["radius"] = seg.radius[si]
-        env["length"] = seg.total_length[si]
-        env["beam_dir"] = seg.direction[si].T
-        env["beam_start"] = (seg.beam_start[si] + cam).T
-        for name, a in attrs.items():
-            env[name] = a[si].T if a.ndim == 2 else a[si]
+        at = {k: smp[k][pi, si] for k in (*SAMPLE_NAMES, "v", "p")}
+        env = sample_env(scene, at, dirs[p0 + pi], seg, si, cam, attrs)
         res = interp.run(env, pi.size)["contribution"]
         np.add.at(out, p0 + pi, res.T)
         progress(p1, npix, t0, options.progress and time.perf_counter() - t0 > 1.0)
@@ -65,7 +53,35 @@ def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     return RenderResult(image, stats)
 
 
-def _attributes(shader: Shader, seg: Any) -> dict[str, np.ndarray]:
+SAMPLE_NAMES = ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord")
+
+
+def sample_env(scene: Mapping[str, Any], at: Mapping[str, np.ndarray], dirs: np.ndarray,
+               seg: Any, si: np.ndarray, cam: np.ndarray,
+               attrs: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """The interpreter's globals for N pixel x segment pairs: ``at`` holds the N samples'
+    fields (``beam_samples`` output picked at the pairs), ``dirs`` (N, 3) their rays,
+    ``si`` their segment indices."""
+    env: dict[str, Any] = dict(scene)
+    for name in SAMPLE_NAMES:
+        env[name] = at[name]
+    env["v"] = at["v"] + seg.v0[si]
+    env["P"] = (at["p"] + cam).T
+    env["I"] = dirs.T
+    env["beamID"] = seg.beam_id[si].astype(np.int64)
+    env["power"] = seg.power[si].T
+    env["radius"] = seg.radius[si]
+    env["length"] = seg.total_length[si]
+    env["beam_dir"] = seg.direction[si].T
+    env["beam_start"] = (seg.beam_start[si] + cam).T
+    for name, a in attrs.items():
+        env[name] = a[si].T if a.ndim == 2 else a[si]
+    return env
+
+
+def segment_attributes(shader: Shader, seg: Any) -> dict[str, np.ndarray]:
+    """Every attribute the shader declares, per segment: from the beam data, else the
+    declared default."""
     from .fold import fold
     out: dict[str, np.ndarray] = {}
     n = len(seg.radius)
