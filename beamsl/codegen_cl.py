@@ -224,16 +224,17 @@ class CodeGen:
         return V([f"({a.comps[0]} != {zero})"], a.vec, Type.BOOL)
 
     def x_Binary(self, e: A.Binary) -> V:
-        a, b = self.expr(e.left), self.expr(e.right)
+        return self.binary(e.op, e.left.type, e.type, self.expr(e.left), self.expr(e.right))
+
+    def binary(self, op: str, t: Type, result: Type, a: V, b: V) -> V:
+        """``a op b`` on generated values; ``t`` is the operands' common type."""
         vec = a.vec or b.vec
-        op = e.op
         if op in ("&&", "||"):
             ma, mb = self.to_mask(a), self.to_mask(b)
             if vec:
                 ma, mb = self.bcast(ma), self.bcast(mb)
             sym = "&" if op == "&&" else "|"
             return V([f"({ma.comps[0]} {sym} {mb.comps[0]})"], vec, Type.BOOL)
-        t = e.left.type
         if op in ("==", "!=", "<", "<=", ">", ">="):
             if a.type == Type.BOOL and vec:
                 a, b = self.bcast(a), self.bcast(b)
@@ -256,7 +257,7 @@ class CodeGen:
                 fn = {("/", False): "bsl_div", ("%", False): "bsl_fmod", ("^", False): "bsl_pow",
                       ("/", True): "bsl_idiv", ("%", True): "bsl_imod"}[(op, t == Type.INT)]
                 out.append(self.call_rt(fn, [V([x], a.vec, a.type), V([y], b.vec, b.type)], vec))
-        return V(out, vec, e.type)
+        return V(out, vec, result)
 
     def call_rt(self, fn: str, args: list[V], vec: bool) -> str:
         if vec:
@@ -490,10 +491,7 @@ class CodeGen:
         target = st.target
         value = self.expr(st.value)
         if st.op != "=":
-            cur = self.expr(target)
-            fake = A.Binary(st.op[0], A.Literal(0), A.Literal(0), type=target.type)
-            fake.left.type = target.type
-            value = self._binary_values(fake, cur, value)
+            value = self.binary(st.op[0], target.type, target.type, self.expr(target), value)
         if isinstance(target, A.Member):
             base = self.expr(target.obj)
             names = [base.comps[target.index]]
@@ -512,17 +510,6 @@ class CodeGen:
         else:
             for nm, c in zip(names, comps):
                 self.emit(f"{nm} = {c};")
-
-    def _binary_values(self, e: A.Binary, a: V, b: V) -> V:
-        saved = self.expr
-
-        def fake_expr(x: A.Expr) -> V:
-            return a if x is e.left else b
-        self.expr = fake_expr  # type: ignore[method-assign]
-        try:
-            return self.x_Binary(e)
-        finally:
-            self.expr = saved  # type: ignore[method-assign]
 
 
 def _trivial(c: str) -> bool:
