@@ -402,7 +402,6 @@ class Checker:
         if st.value.type is None:  # the value's error is already reported
             return
         if st.op != "=":
-            op = st.op[0]
             res = arithmetic_result(t, st.value.type)
             if res is None or res != t:
                 self.sink.error("E105", f"cannot apply '{st.op}' to {t} and {st.value.type}",
@@ -410,7 +409,6 @@ class Checker:
                 return
             if st.value.type != t:
                 st.value = self._wrap(st.value, t)
-            del op
         else:
             self._coerce(st.value, t, "assignment")
 
@@ -499,11 +497,7 @@ class Checker:
         if inc == 0:
             self.sink.error("E113", "the loop step is zero: the loop would never end", step.span)
             return None
-        count = 0
-        i = start
         op = c.op
-        cmp = {"<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b,
-               ">=": lambda a, b: a >= b, "!=": lambda a, b: a != b}[op]
         # closed form for the ordered comparisons; != must land exactly on the bound
         if op in ("<", "<="):
             lim = stop if op == "<" else stop + 1
@@ -520,7 +514,6 @@ class Checker:
             self.sink.error("E113", f"the loop never ends: starting at {start}, '{op} {stop}' "
                             f"stays true with step {inc}", st.span)
             return None
-        del i, cmp
         return count
 
     def _return(self, st: A.Return) -> None:
