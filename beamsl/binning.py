@@ -9,9 +9,11 @@ segment, with the capsule slightly padded for float32 rounding:
    which the eye sees it (tangent lines to its end circles) give the range of slopes X/Z
    (Y/Z) it covers in front of the eye, which clips at the camera plane exactly and culls
    what lies wholly behind; slopes map to pixel columns (rows) and so to a tile box;
-2. box tiles are refined by the plane through the eye and the segment axis: a capsule
-   point Q has |m.Q| <= r and |Q| >= dmin (its distance from the eye), so a tile whose
-   corner rays all lie at |m.q|/|q| > r/dmin on one side of that plane cannot be hit;
+2. box tiles are refined, one tile row at a time, by the plane through the eye and the
+   segment axis (an interval of tile columns per row, so the cost follows the rows a
+   segment spans and the pairs it keeps, not its box): a capsule point Q has |m.Q| <= r
+   and |Q| >= dmin (its distance from the eye), so a tile whose corner rays all lie at
+   |m.q|/|q| > r/dmin on one side of that plane cannot be hit;
 3. with per-pixel ray ends, a tile drops segments whose nearest point is beyond the
    farthest ray end in the tile.
 
@@ -157,6 +159,46 @@ def _footprints(p0: np.ndarray, p1: np.ndarray, radius: np.ndarray, cam: Camera,
                        int(outside.sum()), int(too_far.sum()), int((everywhere & live).sum()))
 
 
+def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.ndarray,
+               tx_b: np.ndarray, ty_a: np.ndarray,
+               ty_b: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per (segment, tile row) of the segments ``idx``: the tile-column span [cs, ce] whose
+    tiles meet the wedge |m.q| <= ratio |q| (step 2). Over a row's band of y the linear
+    m.q = mz + mx x + my y takes values in [mx x + a, mx x + b]; a tile is kept when that
+    range, over its columns, meets [-c, c] with c bounded by the largest |q| in the box."""
+    rep = np.repeat(np.arange(len(idx)), nrows)
+    sid = idx[rep]
+    row = fp.r0[sid] + np.arange(len(rep)) - np.repeat(np.cumsum(nrows) - nrows, nrows)
+    c0, c1 = fp.c0[sid], fp.c1[sid]
+    ref = np.flatnonzero(fp.refine[sid])
+    cs, ce = c0.copy(), c1.copy()
+    if len(ref):
+        rs, rr = sid[ref], row[ref]
+        mx, my, mz = fp.m[rs, 0], fp.m[rs, 1], fp.m[rs, 2]
+        x2 = np.maximum(tx_a[c0[ref]] ** 2, tx_b[c1[ref]] ** 2)
+        y2 = np.maximum(ty_a[rr] ** 2, ty_b[rr] ** 2)
+        c = fp.ratio[rs] * np.sqrt(1.0 + x2 + y2) * (1 + 1e-9)
+        ya, yb = my * ty_a[rr], my * ty_b[rr]
+        a = mz + np.minimum(ya, yb)
+        b = mz + np.maximum(ya, yb)
+        # mx x in [-c - b, c - a]
+        lo_v, hi_v = -c - b, c - a
+        flat = np.abs(mx) <= 1e-300
+        inv = 1.0 / np.where(flat, 1.0, mx)
+        x_lo = np.where(mx > 0, lo_v * inv, hi_v * inv)
+        x_hi = np.where(mx > 0, hi_v * inv, lo_v * inv)
+        x_lo -= 1e-7 * (1.0 + np.abs(x_lo))    # float64 rounding of the division
+        x_hi += 1e-7 * (1.0 + np.abs(x_hi))
+        open_ = (lo_v <= 0.0) & (hi_v >= 0.0)
+        x_lo = np.where(flat, np.where(open_, -np.inf, np.inf), x_lo)
+        x_hi = np.where(flat, np.where(open_, np.inf, -np.inf), x_hi)
+        first = np.searchsorted(tx_b, x_lo, side="left")
+        last = np.searchsorted(tx_a, x_hi, side="right") - 1
+        cs[ref] = np.maximum(c0[ref], first)
+        ce[ref] = np.minimum(c1[ref], last)
+    return sid, row, cs, ce
+
+
 def bin_segments(seg: Segments, camera: Camera, tile: int = 16,
                  depth_tmax: np.ndarray | None = None) -> Bins:
     """Bin ``seg`` (positions relative to ``seg.camera_position``) for ``camera``.
@@ -214,40 +256,26 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 16,
         stats["culled_depth"] += fp.depth
         stats["covers_all"] += fp.everywhere
         live = np.flatnonzero(fp.live)
-        ncols = fp.c1[live] - fp.c0[live] + 1
-        counts = ncols * (fp.r1[live] - fp.r0[live] + 1)
-        begins = np.cumsum(counts) - counts
-        stats["candidate_pairs"] += int(counts.sum())
-        group = begins // _MAX_PAIRS
+        nrows = fp.r1[live] - fp.r0[live] + 1
+        stats["candidate_pairs"] += int((nrows * (fp.c1[live] - fp.c0[live] + 1)).sum())
+        group = (np.cumsum(nrows) - nrows) // _MAX_PAIRS
         cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(live)]])
         for g0, g1 in zip(cuts[:-1], cuts[1:]):
-            idx = live[g0:g1]
-            cnt = counts[g0:g1]
-            nc = ncols[g0:g1]
-            rep = np.repeat(np.arange(len(idx)), cnt)
-            local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            sid = idx[rep]
-            col = fp.c0[sid] + local % nc[rep]
-            row = fp.r0[sid] + local // nc[rep]
-            keep = np.ones(len(sid), bool)
-            ref = np.flatnonzero(fp.refine[sid])
-            if len(ref):
-                rs, rc, rr = sid[ref], col[ref], row[ref]
-                mx, my, mz = fp.m[rs, 0], fp.m[rs, 1], fp.m[rs, 2]
-                xa, xb, ya, yb = tx_a[rc], tx_b[rc], ty_a[rr], ty_b[rr]
-                v = np.stack([mz + mx * xa + my * ya, mz + mx * xb + my * ya,
-                              mz + mx * xa + my * yb, mz + mx * xb + my * yb])
-                crosses = (v.min(axis=0) <= 0.0) & (v.max(axis=0) >= 0.0)
-                near = np.abs(v).min(axis=0) <= fp.ratio[rs] * np.sqrt(q_max2[rr, rc]) * (1 + 1e-9)
-                keep[ref] = crosses | near
-                stats["culled_refine"] += int(len(ref) - keep[ref].sum())
-            tile_id = row * tiles_x + col
+            sid, row, cs, ce = _row_spans(fp, live[g0:g1], nrows[g0:g1], tx_a, tx_b,
+                                          ty_a, ty_b)
+            boxed = int((fp.c1[sid] - fp.c0[sid] + 1).sum())
+            cnt = np.maximum(ce - cs + 1, 0)
+            stats["culled_refine"] += boxed - int(cnt.sum())
+            rep = np.repeat(np.arange(len(sid)), cnt)
+            col = cs[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            tile_id = row[rep] * tiles_x + col
+            sid = sid[rep]
             if tile_far is not None:
-                deep = keep & (fp.dmin[sid] > tile_far[tile_id])
+                deep = fp.dmin[sid] > tile_far[tile_id]
                 stats["culled_depth_pairs"] += int(deep.sum())
-                keep &= ~deep
-            tiles_out.append(tile_id[keep])
-            items_out.append((sid[keep] + lo).astype(np.int32))
+                tile_id, sid = tile_id[~deep], sid[~deep]
+            tiles_out.append(tile_id)
+            items_out.append((sid + lo).astype(np.int32))
     tile_ids = np.concatenate(tiles_out) if tiles_out else np.zeros(0, np.int64)
     items = np.concatenate(items_out) if items_out else np.zeros(0, np.int32)
     if len(items) > np.iinfo(np.int32).max:
