@@ -62,6 +62,29 @@ class Bins:
         return self.tile_items[self.tile_offsets[i]:self.tile_offsets[i + 1]]
 
 
+def beam_wedges(start: np.ndarray, direction: np.ndarray, length: np.ndarray,
+                radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment (start relative to the eye, unit direction, length, radius), the unit
+    normal n (N, 3) of the plane through the eye and its axis and a bound s (N,) such that
+    every unit ray a from the eye with |n.a| > s misses its capsule (float32 rounding
+    included); s = 2 where no plane separates (the eye on or near the axis, or inside)."""
+    w = np.asarray(start, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
+    length = np.asarray(length, dtype=np.float64).reshape(-1)
+    radius = np.asarray(radius, dtype=np.float64).reshape(-1)
+    m = np.cross(w, d)
+    m_len = np.linalg.norm(m, axis=1)
+    far = np.maximum(np.linalg.norm(w, axis=1), np.linalg.norm(w + d * length[:, None], axis=1))
+    rp = radius * (1 + _REL_PAD) + _POS_PAD * far
+    s = np.clip(-np.einsum("ij,ij->i", w, d), 0.0, length)
+    dmin = np.linalg.norm(w + d * s[:, None], axis=1) - rp
+    ok = (dmin > 0) & (m_len > 1e-9 * np.maximum(far, 1e-300))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(ok, rp / np.where(ok, dmin, 1.0) * (1 + 1e-4) + 1e-6, 2.0)
+        normal = m / np.where(m_len > 0, m_len, 1.0)[:, None]
+    return normal, np.minimum(bound, 2.0)
+
+
 def _slope_range(x0: np.ndarray, z0: np.ndarray, x1: np.ndarray, z1: np.ndarray,
                  r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Range [lo, hi] of slopes x/z over the 2D capsule (x0,z0)-(x1,z1) radius r with z > 0,

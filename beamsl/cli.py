@@ -65,7 +65,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--lanes", type=int, choices=[1, 4, 8, 16])
     p.add_argument("--time", type=float, help="scene time in seconds (the 'time' global)")
     p.add_argument("--frame", type=float, help="frame number (the 'frame' global)")
-    p.add_argument("--no-binning", action="store_true", help="test every beam at every pixel")
+    p.add_argument("--no-binning", action="store_true", help="no screen-space culling: test every beam at every pixel")
     p.add_argument("-O0", dest="opt0", action="store_true", help="no specialisation")
     p.add_argument("--cull", type=float, metavar="TOL",
                    help="skip beams that cannot add more than TOL to any pixel (physical "

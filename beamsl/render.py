@@ -27,7 +27,9 @@ _F32_MAX = float(np.finfo(np.float32).max)
 
 @dataclass
 class RenderOptions:
-    """How to render.  ``specialise``/``binning`` off give the unoptimised baseline."""
+    """How to render.  ``specialise``/``binning`` off give the unoptimised baseline;
+    ``binning`` is all screen-space culling: per-tile beam lists and the kernel's
+    per-block wedge test."""
 
     kernel: str = "epanechnikov"
     lanes: int = 16

@@ -13,6 +13,7 @@ from .beams import Beams
 from .camera import Camera
 from .compiler import Shader
 from .diagnostics import BeamslError
+from .binning import beam_wedges
 from .kernel import BEAM_ROWS, KernelSource
 from .medium import Medium
 from .render import (BoundTexture, RenderOptions, RenderResult, progress, scene_globals,
@@ -113,6 +114,8 @@ def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
             "pb": seg.power[:, 2], "v0": seg.v0, "total": seg.total_length,
             "bx": seg.beam_start[:, 0], "by": seg.beam_start[:, 1], "bz": seg.beam_start[:, 2]}
     if n:
+        normal, sin_bound = beam_wedges(seg.start, seg.direction, seg.length, seg.radius)
+        cols.update(nx=normal[:, 0], ny=normal[:, 1], nz=normal[:, 2], nsin=sin_bound)
         for i, name in enumerate(BEAM_ROWS):
             buf[i, :n] = cols[name]
         for name, rws in ks.attribute_rows.items():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from beamsl.beams import Beams, CurvedBeams
-from beamsl.binning import bin_segments
+from beamsl.binning import beam_wedges, bin_segments
 from beamsl.camera import Camera
 from beamsl.diagnostics import BeamslError
 from beamsl.geometry import beam_samples
@@ -140,6 +140,24 @@ def test_binning_is_conservative(seed: int, tile: int, fov: float) -> None:
     py, px = np.divmod(np.arange(cam.width * cam.height), cam.width)
     np.logical_or.at(tile_hit, (py // tile) * bins.tiles_x + px // tile, hits)
     assert stats["pairs"] <= 1.6 * tile_hit.sum() + 50, (stats, int(tile_hit.sum()))
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_wedge_test_keeps_every_hit_and_rejects_most_misses(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pos = rng.normal(size=3) * 1e3
+    cam = Camera(position=pos, look_at=pos + rng.normal(size=3), fov=70.0, width=48, height=40)
+    seg = scene(rng, cam).segments(cam.position)
+    normal, bound = beam_wedges(seg.start, seg.direction, seg.length, seg.radius)
+    assert np.all(bound > 0) and np.all(bound <= 2.0)
+    assert (bound == 2.0).sum() >= 5  # the eye inside or next to a capsule
+    rays = cam.ray_directions().reshape(-1, 3).astype(np.float32).astype(np.float64)
+    passes = np.abs(rays @ normal.T) <= bound
+    hits = reference_hits(seg, cam, cam.ray_tmax()) | opencl_hits(seg, cam, None)
+    assert hits.sum() > 5000
+    assert not (hits & ~passes).any()
+    # the wedge is the capsule's side bound only: its ends are the binning's job
+    assert passes.sum() < 0.5 * passes.size
 
 
 def test_depth_culling_is_conservative_and_culls() -> None:

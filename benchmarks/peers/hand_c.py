@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from beamsl.binning import beam_wedges
+
 from . import Medium, PeerResult, as_beam_arrays, as_camera_rays
 
 SOURCE = Path(__file__).with_name("beams_omp.c")
@@ -27,6 +29,7 @@ SOURCE = Path(__file__).with_name("beams_omp.c")
 _WIDE = ("-mprefer-vector-width=512",) if platform.machine() in ("x86_64", "AMD64") else ()
 FLAGS = ("-O3", "-march=native", *_WIDE, "-fopenmp", "-fno-math-errno", "-shared", "-fPIC")
 MAX_TILE = 64
+BLOCK = 4  # beams_omp.c's pixel blocks
 
 _lib: ctypes.CDLL | None = None
 
@@ -113,18 +116,23 @@ def render_hand_c(beams: Any, camera: Any, medium: Medium, tile_size: int = 16,
     b = as_beam_arrays(beams)
     cam = as_camera_rays(camera)
     height, width = cam.shape
-    if not 1 <= tile_size <= MAX_TILE:
-        raise ValueError(f"tile_size must be in 1..{MAX_TILE}, got {tile_size}")
+    if not BLOCK <= tile_size <= MAX_TILE or tile_size % BLOCK:
+        raise ValueError(f"tile_size must be a multiple of {BLOCK} in {BLOCK}..{MAX_TILE}, "
+                         f"got {tile_size}")
     n_tiles = -(-width // tile_size) * -(-height // tile_size)
     rays = np.empty((4, height * width), np.float32)
     rays[:3] = cam.directions.reshape(-1, 3).T
     rays[3] = cam.tmax.reshape(-1)
-    packed = np.empty((11, b.count), np.float32)
-    packed[0:3] = (b.start - cam.position[None, :]).T  # camera-relative in float64 first
+    packed = np.empty((15, b.count), np.float32)
+    rel = b.start - cam.position[None, :]  # camera-relative in float64 first
+    packed[0:3] = rel.T
     packed[3:6] = b.direction.T
     packed[6] = b.length
     packed[7] = b.radius
     packed[8:11] = np.asarray(b.power, float).T
+    normal, bound = beam_wedges(rel, b.direction, b.length, b.radius)
+    packed[11:14] = normal.T
+    packed[14] = bound
     med = np.concatenate([np.asarray(medium.sigma_s, float), medium.sigma_t,
                           [medium.g]]).astype(np.float32)
     offsets_ptr = items_ptr = None
