@@ -188,37 +188,36 @@ def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.nda
     """Per (segment, tile row) of the segments ``idx``: the tile-column span [cs, ce] whose
     tiles meet the wedge |m.q| <= ratio |q| (step 2). Over a row's band of y the linear
     m.q = mz + mx x + my y takes values in [mx x + a, mx x + b]; a tile is kept when that
-    range, over its columns, meets [-c, c] with c bounded by the largest |q| in the box."""
-    rep = np.repeat(np.arange(len(idx)), nrows)
-    sid = idx[rep]
-    row = fp.r0[sid] + np.arange(len(rep)) - np.repeat(np.cumsum(nrows) - nrows, nrows)
-    c0, c1 = fp.c0[sid], fp.c1[sid]
-    ref = np.flatnonzero(fp.refine[sid])
-    cs, ce = c0.copy(), c1.copy()
-    if len(ref):
-        rs, rr = sid[ref], row[ref]
-        mx, my, mz = fp.m[rs, 0], fp.m[rs, 1], fp.m[rs, 2]
-        x2 = np.maximum(tx_a[c0[ref]] ** 2, tx_b[c1[ref]] ** 2)
-        y2 = np.maximum(ty_a[rr] ** 2, ty_b[rr] ** 2)
-        c = fp.ratio[rs] * np.sqrt(1.0 + x2 + y2) * (1 + 1e-9)
-        ya, yb = my * ty_a[rr], my * ty_b[rr]
-        a = mz + np.minimum(ya, yb)
-        b = mz + np.maximum(ya, yb)
-        # mx x in [-c - b, c - a]
-        lo_v, hi_v = -c - b, c - a
-        flat = np.abs(mx) <= 1e-300
-        inv = 1.0 / np.where(flat, 1.0, mx)
-        x_lo = np.where(mx > 0, lo_v * inv, hi_v * inv)
-        x_hi = np.where(mx > 0, hi_v * inv, lo_v * inv)
-        x_lo -= 1e-7 * (1.0 + np.abs(x_lo))    # float64 rounding of the division
-        x_hi += 1e-7 * (1.0 + np.abs(x_hi))
+    range, over its columns, meets [-c, c], c bounded by the largest |q| in the row."""
+    starts = np.cumsum(nrows) - nrows
+    sid = np.repeat(idx, nrows)
+    row = np.repeat(fp.r0[idx] - starts, nrows) + np.arange(len(sid))
+    cs, ce = np.repeat(fp.c0[idx], nrows), np.repeat(fp.c1[idx], nrows)
+    refine = fp.refine[idx]
+    if not refine.any():
+        return sid, row, cs, ce
+    ri, rn = idx[refine], nrows[refine]
+    at = np.repeat(refine, nrows)
+    rr = row[at]
+    x2 = np.repeat(1.0 + np.maximum(tx_a[fp.c0[ri]] ** 2, tx_b[fp.c1[ri]] ** 2), rn)
+    y2 = np.maximum(ty_a ** 2, ty_b ** 2)[rr]
+    c = np.repeat(fp.ratio[ri] * (1 + 1e-9), rn) * np.sqrt(x2 + y2)
+    mx, my, mz = (np.repeat(fp.m[ri, i], rn) for i in range(3))
+    ya, yb = my * ty_a[rr], my * ty_b[rr]
+    lo_v = -c - mz - np.maximum(ya, yb)   # mx x in [lo_v, hi_v]
+    hi_v = c - mz - np.minimum(ya, yb)
+    flat = np.abs(mx) <= 1e-300
+    inv = 1.0 / np.where(flat, 1.0, mx)
+    x_lo = np.where(mx > 0, lo_v, hi_v) * inv
+    x_hi = np.where(mx > 0, hi_v, lo_v) * inv
+    x_lo -= 1e-7 * (1.0 + np.abs(x_lo))    # float64 rounding of the division
+    x_hi += 1e-7 * (1.0 + np.abs(x_hi))
+    if flat.any():
         open_ = (lo_v <= 0.0) & (hi_v >= 0.0)
         x_lo = np.where(flat, np.where(open_, -np.inf, np.inf), x_lo)
         x_hi = np.where(flat, np.where(open_, np.inf, -np.inf), x_hi)
-        first = np.searchsorted(tx_b, x_lo, side="left")
-        last = np.searchsorted(tx_a, x_hi, side="right") - 1
-        cs[ref] = np.maximum(c0[ref], first)
-        ce[ref] = np.minimum(c1[ref], last)
+    cs[at] = np.maximum(cs[at], np.searchsorted(tx_b, x_lo, side="left"))
+    ce[at] = np.minimum(ce[at], np.searchsorted(tx_a, x_hi, side="right") - 1)
     return sid, row, cs, ce
 
 

@@ -105,16 +105,17 @@ class Shader:
         """The OpenCL C kernel for these parameter values and medium (specialised unless
         ``options.specialise`` is off)."""
         from .medium import Medium
-        from .render import RenderOptions, resolve_params, specialisation
+        from .render import RenderOptions, render_passes, resolve_params, specialisation
         options = options or RenderOptions()
         spec = specialisation(self, resolve_params(self, params), medium or Medium(), options)
         return self.kernel(spec, lanes=options.lanes, tile=options.tile,
-                           all_pairs=not options.binning,
+                           passes=render_passes(options), all_pairs=not options.binning,
                            kernel_model=KERNEL_MODELS[options.kernel]).source
 
     def optimised_body(self, spec: Specialisation | None,
                        passes: tuple[str, ...] = PASSES) -> A.Block:
-        return optimise(self.program, spec, passes)
+        """The shader body after ``passes`` (see beamsl.optimise) under ``spec``."""
+        return optimise(self.program, spec, passes, self.result.kind)
 
     def kernel(self, spec: Specialisation | None, *, lanes: int = 16, tile: int = 16,
                passes: tuple[str, ...] = PASSES, all_pairs: bool = False,

@@ -1,6 +1,10 @@
 """The optimiser: named passes over a copy of the checked AST, run once the scene is
 known (OSL's runtime-optimiser model).
 
+- ``fuse`` (render kernels only, where just the product ft*fb*fe*ff is seen): outputs
+  that keep their stdlib defaults and are never otherwise read or written take one fused
+  stdlib function for their product (``ShaderKind.fused_defaults``: fb*fe is one
+  transmittance, three exps instead of six).
 - ``inline``: every user-function call becomes straight-line code (returns become a
   flag), so later passes see one body and fold across function boundaries.
 - ``specialise``: parameters not marked ``interactive`` and the scene's medium values
@@ -24,9 +28,11 @@ import numpy as np
 from . import ast as A
 from .diagnostics import CompileError, Diagnostic
 from .fold import FoldError, fold
+from .shader_kinds import ShaderKind
 from .types import Rate, Type
 
 PASSES = ("inline", "specialise", "fold", "dce")
+RENDER_PASSES = ("fuse",) + PASSES
 
 
 @dataclass
@@ -39,14 +45,14 @@ class Specialisation:
 
 
 def optimise(program: A.Program, spec: Specialisation | None,
-             passes: tuple[str, ...] = PASSES) -> A.Block:
+             passes: tuple[str, ...] = PASSES, kind: ShaderKind | None = None) -> A.Block:
     """Run ``passes`` on a copy of the shader body and return the new body.
 
     Raises ``CompileError`` (E204) for a program whose inlined body nests deeper than
     Python can walk (deep expressions around calls, repeated down a chain of calls).
     """
     try:
-        return _optimise(program, spec, passes)
+        return _optimise(program, spec, passes, kind)
     except RecursionError:
         sh = program.shader
         raise CompileError([Diagnostic(
@@ -55,13 +61,15 @@ def optimise(program: A.Program, spec: Specialisation | None,
 
 
 def _optimise(program: A.Program, spec: Specialisation | None,
-              passes: tuple[str, ...]) -> A.Block:
+              passes: tuple[str, ...], kind: ShaderKind | None) -> A.Block:
     sh = program.shader
     assert sh is not None
     memo: dict[int, Any] = {id(f): f for f in program.functions}
     # parameters keep their symbols, so the copy still names the shader's own parameters
     memo.update({id(p.symbol): p.symbol for p in sh.params if p.symbol is not None})
     body: A.Block = copy.deepcopy(sh.body, memo)
+    if "fuse" in passes and kind is not None:
+        fuse_defaults(body, kind, {f.name: f for f in program.functions})
     if "inline" in passes:
         body = lower_shader_returns(Inliner().block(body))
     if "specialise" in passes and spec is not None:
@@ -76,6 +84,46 @@ def _optimise(program: A.Program, spec: Specialisation | None,
     if "dce" in passes:
         body = dead_code(body, keep_outputs=True)
     return body
+
+
+def fuse_defaults(body: A.Block, kind: ShaderKind,
+                  functions: Mapping[str, A.FunctionDecl]) -> bool:
+    """Apply ``kind.fused_defaults`` to ``body``: where each output of a group is assigned
+    its default once, at the top of the body (the checker's lowering), and no other
+    statement names it, the first takes the fused function and the others 1.  True if any
+    group was fused."""
+    fused = False
+    for names, fn_name in kind.fused_defaults:
+        fn = functions.get(fn_name)
+        inits: dict[str, A.Assign] = {}
+        for st in body.body:
+            if not (isinstance(st, A.Assign) and st.op == "=" and isinstance(st.target, A.Name)
+                    and isinstance(st.value, A.Call)):
+                break
+            out = kind.output_named(st.target.id)
+            if out is None or out.default_fn != st.value.name:
+                break
+            inits.setdefault(st.target.id, st)
+        if fn is None or any(n not in inits for n in names):
+            continue
+        syms = {id(inits[n].target.ref) for n in names}
+        own = {id(inits[n]) for n in names}
+        if any(isinstance(node, A.Name) and id(node.ref) in syms
+               for st in body.body if id(st) not in own for node in A.walk(st)):
+            continue
+        first = inits[names[0]]
+        first.value = A.Call(fn_name, [], ref=fn, type=fn.ret_type, rate=Rate.SAMPLE,
+                             span=first.value.span)
+        for n in names[1:]:
+            st = inits[n]
+            st.value = A.Construct(st.target.type, [_one()], type=st.target.type,
+                                   rate=Rate.CONSTANT, span=st.value.span)
+        fused = True
+    return fused
+
+
+def _one() -> A.Literal:
+    return A.Literal(1.0, type=Type.FLOAT, rate=Rate.CONSTANT)
 
 
 def propagate_constants(body: A.Block) -> bool:

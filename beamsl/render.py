@@ -16,7 +16,7 @@ from .compiler import Shader
 from .diagnostics import BeamslError
 from .fold import FoldError, fold
 from .medium import Medium
-from .optimise import Specialisation
+from .optimise import PASSES, RENDER_PASSES, Specialisation
 from .shader_kinds import KERNEL_MODELS
 from .texture import Texture, TextureSet, load_texture
 from .types import Type
@@ -223,6 +223,11 @@ def specialisation(shader: Shader, values: Mapping[str, Any], medium: Medium,
                               scene={}, interactive=interactive)
     return Specialisation(params={k: v for k, v in values.items() if k not in interactive},
                           scene=scene_globals(medium, options), interactive=interactive)
+
+
+def render_passes(options: RenderOptions) -> tuple[str, ...]:
+    """Optimiser passes of the render kernel: with ``fuse`` unless specialisation is off."""
+    return RENDER_PASSES if options.specialise else PASSES
 
 
 def progress(done: int, total: int, start: float, enabled: bool) -> None:

@@ -12,12 +12,12 @@ import numpy as np
 from .beams import Beams
 from .camera import Camera
 from .compiler import Shader
-from .diagnostics import BeamslError
 from .binning import beam_wedges
+from .diagnostics import BeamslError
 from .kernel import BEAM_ROWS, KernelSource
 from .medium import Medium
-from .render import (BoundTexture, RenderOptions, RenderResult, progress, scene_globals,
-                     specialisation)
+from .render import (BoundTexture, RenderOptions, RenderResult, progress, render_passes,
+                     scene_globals, specialisation)
 from .shader_kinds import KERNEL_MODELS
 from .texture import TextureSet
 
@@ -140,8 +140,8 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     t0 = time.perf_counter()
     spec = specialisation(shader, values, medium, options)
     ks = shader.kernel(spec, lanes=options.lanes, tile=options.tile,
-                       all_pairs=not options.binning, debug_nan=options.debug_nan,
-                       kernel_model=KERNEL_MODELS[options.kernel])
+                       passes=render_passes(options), all_pairs=not options.binning,
+                       debug_nan=options.debug_nan, kernel_model=KERNEL_MODELS[options.kernel])
     ctx = get_context(options.device)
     t_c = time.perf_counter()
     prg = build_program(ctx, ks.source)

@@ -34,6 +34,9 @@ class ShaderKind:
     globals: tuple[GlobalVar, ...]
     outputs: tuple[OutputVar, ...]
     prelude: tuple[str, ...] = field(default=())  # stdlib files always included
+    # outputs only ever multiplied together, and the stdlib function giving the product of
+    # their defaults in one (the optimiser's "fuse" pass, for the render kernel only)
+    fused_defaults: tuple[tuple[tuple[str, ...], str], ...] = field(default=())
 
     def global_named(self, name: str) -> GlobalVar | None:
         for g in self.globals:
@@ -91,7 +94,8 @@ BEAM_OUTPUTS: tuple[OutputVar, ...] = (
 )
 
 SHADER_KINDS: dict[str, ShaderKind] = {
-    "shader": ShaderKind("shader", BEAM_GLOBALS, BEAM_OUTPUTS, prelude=("physical.bsl",)),
+    "shader": ShaderKind("shader", BEAM_GLOBALS, BEAM_OUTPUTS, prelude=("physical.bsl",),
+                         fused_defaults=((("fb", "fe"), "physical_transmittance"),)),
 }
 
 # Named integer constants every shader may use (enumerations of scene choices).

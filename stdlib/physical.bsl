@@ -36,6 +36,21 @@ color physical_fe()
     return t;
 }
 
+// fb * fe of the definitions above in one: exp(-sigma_t (v + z)), with fe's average over a
+// clipped chord.  The render kernel uses it where a shader keeps both (it saves three exps).
+color physical_transmittance()
+{
+    float d = v + z;
+    color t = exp(-sigma_t * d);
+    if (chord > 0.0) {
+        float k = (1.0 - cos_theta) * chord;
+        t = color(chord_transmittance(sigma_t.r, d, sigma_t.r * k),
+                  chord_transmittance(sigma_t.g, d, sigma_t.g * k),
+                  chord_transmittance(sigma_t.b, d, sigma_t.b * k));
+    }
+    return t;
+}
+
 // inv_sin_theta is Equation 3's 1/sin(theta), made exact for clipped chords (docs/geometry.md).
 color physical_ff()
 {

@@ -22,6 +22,7 @@ import beamsl
 from beamsl import ast as A
 from beamsl.builtins import BUILTINS, Overload
 from beamsl.render import BoundTexture, RenderOptions
+from beamsl.printer import body_text
 from beamsl.texture import texture_from_array
 from beamsl.types import Type
 from shader_util import (GROUP, SLOTS, Samples, batch_samples, batch_source, batch_values,
@@ -474,6 +475,34 @@ def test_render_opencl_matches_interp(src: str) -> None:
             err = float(np.linalg.norm(img - ref) / np.linalg.norm(ref))
             MEASURED["render_rel_l2"] = max(MEASURED.get("render_rel_l2", 0.0), err)
             assert err <= 1e-4, (lanes, spec, err)
+
+
+FUSE_CASES = {
+    "shader physical() { }": True,
+    "shader tinted(color c = color(1, 0.5, 0.2)) { ft = c * power * beam_kernel(u, radius); }":
+        True,
+    "shader reads_fe() { ff = fe * inv_sin_theta; }": False,      # fe is read
+    "shader halves_fb() { fb = fb * 0.5; }": False,               # fb is read and written
+    "shader own_fe() { fe = color(exp(-0.1 * z)); }": False,      # fe is the shader's own
+    "shader whole() { radiance = power * exp(-v); }": False,      # no product at all
+}
+
+
+@pytest.mark.parametrize("src", list(FUSE_CASES), ids=lambda s: s.split("(")[0][7:])
+def test_fuse_merges_default_transmittances_only_where_nothing_else_sees_them(src: str) -> None:
+    sh = compile_cached(src)
+    text = body_text(sh.optimised_body(None, ("fuse",)))
+    assert ("physical_transmittance()" in text) == FUSE_CASES[src], text
+    fused = sh.opencl_source(medium=beamsl.Medium(sigma_s=[0.2, 0.3, 0.4]))
+    plain = sh.opencl_source(medium=beamsl.Medium(sigma_s=[0.2, 0.3, 0.4]),
+                             options=RenderOptions(specialise=False))
+    if FUSE_CASES[src]:  # three exps for fb * fe, not six (each chord average adds two)
+        assert fused.count("bsl_exp_v(") == plain.count("bsl_exp_v(") - 3
+    beams, cam, med = _scene()
+    ref = beamsl.render(sh, beams, cam, med, backend="interp").image
+    img = beamsl.render(sh, beams, cam, med).image
+    assert ref.max() > 0
+    assert float(np.linalg.norm(img - ref) / np.linalg.norm(ref)) <= 1e-5
 
 
 # ------------------------------------------------------------------ defined edges at run time
