@@ -221,7 +221,7 @@ def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.nda
     return sid, row, cs, ce
 
 
-def bin_segments(seg: Segments, camera: Camera, tile: int = 16,
+def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
                  depth_tmax: np.ndarray | None = None) -> Bins:
     """Bin ``seg`` (positions relative to ``seg.camera_position``) for ``camera``.
 

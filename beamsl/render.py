@@ -33,7 +33,7 @@ class RenderOptions:
 
     kernel: str = "epanechnikov"
     lanes: int = 16
-    tile: int = 16
+    tile: int = 32
     binning: bool = True
     specialise: bool = True
     time: float = 0.0

@@ -55,7 +55,7 @@ from beamsl.binning import bin_segments  # noqa: E402
 
 from benchmarks import scenes  # noqa: E402
 
-TILE = 16
+TILE = beamsl.RenderOptions().tile  # the default tile size, so beamsl and hand C share it
 OPTIMISED = dict(binning=True, specialise=True)
 UNOPTIMISED = dict(binning=False, specialise=False)
 
