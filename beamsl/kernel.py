@@ -9,8 +9,11 @@ from .codegen_cl import CodeGen, KernelInterface, read_runtime
 from .shader_kinds import ShaderKind
 from .types import Type
 
-BEAM_ROWS = ("sx", "sy", "sz", "dx", "dy", "dz", "len", "r", "pr", "pg", "pb", "v0", "total",
-             "bx", "by", "bz", "nx", "ny", "nz", "nsin")
+# Per-beam values, one beam's together (the work-items of a tile each walk the tile's
+# list, so a beam must cost few cache lines); the wedge test's four come first, in the
+# beam's first 64 bytes, since most (block, beam) pairs read nothing else.
+BEAM_ROWS = ("nx", "ny", "nz", "nsin", "sx", "sy", "sz", "dx", "dy", "dz", "len", "r", "pr",
+             "pg", "pb", "v0", "total", "bx", "by", "bz")
 ACC_BLOCK = 256  # beams summed per partial sum before it joins the pixel total
 # pixels a work-item shades, as (width, height) per lane count: square blocks let the
 # wedge test skip most of a thin beam's tile whatever its direction on screen
@@ -26,6 +29,7 @@ class KernelSource:
     iface: KernelInterface
     lanes: int
     tile: int
+    beam_stride: int = len(BEAM_ROWS)  # floats per beam in the beam buffer
     attribute_rows: dict[str, list[int]] = field(default_factory=dict)
     attribute_types: dict[str, Type] = field(default_factory=dict)
 
@@ -63,17 +67,18 @@ def generate(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: in
         rows[name] = list(range(next_row, next_row + n))
         next_row += n
         if n == 1:
-            attr_loads.append(f"const float a_{name} = beams[{rows[name][0]} * nbeams + b];")
+            attr_loads.append(f"const float a_{name} = beams[b * BSL_BEAM_STRIDE + {rows[name][0]}];")
         else:
             for c, r in zip("xyz", rows[name]):
-                attr_loads.append(f"const float a_{name}_{c} = beams[{r} * nbeams + b];")
+                attr_loads.append(f"const float a_{name}_{c} = beams[b * BSL_BEAM_STRIDE + {r}];")
 
     scalar_params = "".join(f",\n    const {ct} {nm}" for ct, nm, _ in iface.scalar_args)
     tex_params = ""
     if iface.textures:
         tex_params = (",\n    __global const float* restrict texels, __constant int* tex_off,"
                       " __constant int* tex_width, __constant int* tex_wrap")
-    loads = "\n".join(f"        const float b_{r} = beams[{i} * nbeams + b];"
+    stride = -(-next_row // 4) * 4  # whole 16-byte groups
+    loads = "\n".join(f"        const float b_{r} = beams[b * BSL_BEAM_STRIDE + {i}];"
                       for i, r in enumerate(BEAM_ROWS))
     attr_src = "\n".join("        " + x for x in attr_loads)
     loop_head = ("for (int k = 0; k < nbeams; ++k) {\n        const int b = k;" if all_pairs else
@@ -108,6 +113,7 @@ def generate(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: in
 #define BSL_TILE {tile}
 #define BSL_BLOCK_W {bw}
 #define BSL_BLOCK_H {bh}
+#define BSL_BEAM_STRIDE {stride}
 {read_runtime("prelude.cl")}
 {runtime}
 
@@ -189,4 +195,4 @@ __kernel void bsl_render(
     }}
 }}
 """
-    return KernelSource(src, body_src, iface, lanes, tile, rows, attr_types)
+    return KernelSource(src, body_src, iface, lanes, tile, stride, rows, attr_types)

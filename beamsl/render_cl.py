@@ -104,29 +104,28 @@ def build_program(ctx: Any, source: str) -> Any:
 
 
 def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
-    """Planar float32 rows (see kernel.BEAM_ROWS, then attributes) and int32 ids."""
+    """Float32 beam records of ``ks.beam_stride`` floats (kernel.BEAM_ROWS, then
+    attributes) and int32 ids."""
     n = len(seg.radius)
-    rows = len(BEAM_ROWS) + sum(len(r) for r in ks.attribute_rows.values())
-    buf = np.empty((rows, max(n, 1)), dtype=np.float32)
-    cols = {"sx": seg.start[:, 0], "sy": seg.start[:, 1], "sz": seg.start[:, 2],
-            "dx": seg.direction[:, 0], "dy": seg.direction[:, 1], "dz": seg.direction[:, 2],
-            "len": seg.length, "r": seg.radius, "pr": seg.power[:, 0], "pg": seg.power[:, 1],
-            "pb": seg.power[:, 2], "v0": seg.v0, "total": seg.total_length,
-            "bx": seg.beam_start[:, 0], "by": seg.beam_start[:, 1], "bz": seg.beam_start[:, 2]}
+    buf = np.zeros((max(n, 1), ks.beam_stride), dtype=np.float32)
     if n:
         normal, sin_bound = beam_wedges(seg.start, seg.direction, seg.length, seg.radius)
-        cols.update(nx=normal[:, 0], ny=normal[:, 1], nz=normal[:, 2], nsin=sin_bound)
+        cols = {"nx": normal[:, 0], "ny": normal[:, 1], "nz": normal[:, 2], "nsin": sin_bound,
+                "sx": seg.start[:, 0], "sy": seg.start[:, 1], "sz": seg.start[:, 2],
+                "dx": seg.direction[:, 0], "dy": seg.direction[:, 1],
+                "dz": seg.direction[:, 2], "len": seg.length, "r": seg.radius,
+                "pr": seg.power[:, 0], "pg": seg.power[:, 1], "pb": seg.power[:, 2],
+                "v0": seg.v0, "total": seg.total_length, "bx": seg.beam_start[:, 0],
+                "by": seg.beam_start[:, 1], "bz": seg.beam_start[:, 2]}
         for i, name in enumerate(BEAM_ROWS):
-            buf[i, :n] = cols[name]
+            buf[:n, i] = cols[name]
         for name, rws in ks.attribute_rows.items():
             vals = seg.attributes.get(name)
             if vals is None:
                 vals = np.full(n, np.nan)
             vals = np.asarray(vals, dtype=np.float32).reshape(n, -1)
             for j, r in enumerate(rws):
-                buf[r, :n] = vals[:, min(j, vals.shape[1] - 1)]
-    else:
-        buf[:] = 0
+                buf[:n, r] = vals[:, min(j, vals.shape[1] - 1)]
     ids = np.asarray(seg.beam_id, dtype=np.int32) if n else np.zeros(1, np.int32)
     return buf, ids
 

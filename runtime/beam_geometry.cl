@@ -47,7 +47,7 @@ BSL_FORCE_INLINE BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx
     b.mx = wy * dz - wz * dy;
     b.my = wz * dx - wx * dz;
     b.mz = wx * dy - wy * dx;
-    b.mlen = sqrt(b.mx * b.mx + b.my * b.my + b.mz * b.mz);
+    b.mlen = BSL_SSQRT(b.mx * b.mx + b.my * b.my + b.mz * b.mz);
     b.dw = dx * wx + dy * wy + dz * wz;
     b.inv_r = 1.0f / radius;
     /* a zero-length segment has no extent, even for a ray lying in its end plane */
@@ -138,7 +138,7 @@ BSL_FORCE_INLINE vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, 
         mean = slope * (h2 * b + 2.0f * cos2 * sinc * ch);
     }
     *offset = off;
-    *width = 0.5f * sqrt(fmax(1.0f + spread - 12.0f * off * off, VF(0.0f)));
+    *width = 0.5f * BSL_VSQRT(fmax(1.0f + spread - 12.0f * off * off, VF(0.0f)));
     return mean;
 }
 

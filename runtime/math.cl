@@ -34,7 +34,7 @@ BSL_EXP_POLY_TEMPLATE(vfloat, vint, _v, VF, BSL_CONVERT_VINT, BSL_AS_VFLOAT)
 #define BSL_EXP_IMPL_s exp
 #define BSL_EXP_IMPL_v exp
 #endif
-#define BSL_SQRT_s sqrt
+#define BSL_SQRT_s BSL_SSQRT
 #define BSL_SQRT_v BSL_VSQRT
 
 #define BSL_MATH_TEMPLATE(T, IT, SFX, BC)                                              \

@@ -120,7 +120,8 @@ typedef uint16 vuint;
  * a CPU every vector select/fmin/fmax/fabs/clamp/any/sqrt/exp is an out-of-line call, and
  * as x86-64 has no callee-saved vector registers each call spills every live vfloat.
  * Semantics are unchanged except for NaN operands of fmin/fmax (these propagate a NaN
- * first operand, as beamsl/semantics.py does).  BSL_VSQRT is LLVM's sqrt intrinsic. */
+ * first operand, as beamsl/semantics.py does).  BSL_VSQRT and BSL_SSQRT (scalars) are
+ * LLVM's sqrt intrinsic: a call in the beam loop would spill every live vector. */
 #if defined(BSL_INLINE_BUILTINS) && defined(__clang__)
 #undef select
 #undef fmin
@@ -151,10 +152,17 @@ vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v16f32");
 #endif
 #define BSL_VSQRT(x) bsl_llvm_vsqrt(x)
 #define BSL_VRSQRT(x) (1.0f / bsl_llvm_vsqrt(x))
+#if BSL_LANES == 1
+#define BSL_SSQRT(x) bsl_llvm_vsqrt(x)
+#else
+float bsl_llvm_ssqrt(float) __asm("llvm.sqrt.f32");
+#define BSL_SSQRT(x) bsl_llvm_ssqrt(x)
+#endif
 #define BSL_FORCE_INLINE inline __attribute__((always_inline))
 #define BSL_POLY_EXP 1
 #else
 #define BSL_VSQRT(x) sqrt(x)
 #define BSL_VRSQRT(x) rsqrt(x)
+#define BSL_SSQRT(x) sqrt(x)
 #define BSL_FORCE_INLINE inline
 #endif
