@@ -32,7 +32,8 @@ from .camera import Camera
 from .diagnostics import BeamslError
 
 _CHUNK = 1 << 17          # segments per vectorised step
-_MAX_PAIRS = 1 << 22      # candidate (segment, tile) pairs per vectorised step
+_MAX_ROWS = 1 << 16       # (segment, tile row) pairs per step: small enough that malloc
+                          # reuses its buffers (fresh ones page-fault: 2x slower at 1e5)
 _REL_PAD = 1e-4           # radius padding, relative
 _POS_PAD = 2e-6           # radius padding per unit of distance from the eye (float32 rounding)
 _PIXEL_PAD = 1e-3         # pixel-coordinate padding
@@ -280,7 +281,7 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
         live = np.flatnonzero(fp.live)
         nrows = fp.r1[live] - fp.r0[live] + 1
         stats["candidate_pairs"] += int((nrows * (fp.c1[live] - fp.c0[live] + 1)).sum())
-        group = (np.cumsum(nrows) - nrows) // _MAX_PAIRS
+        group = (np.cumsum(nrows) - nrows) // _MAX_ROWS
         cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(live)]])
         for g0, g1 in zip(cuts[:-1], cuts[1:]):
             sid, row, cs, ce = _row_spans(fp, live[g0:g1], nrows[g0:g1], tx_a, tx_b,

@@ -234,3 +234,16 @@ def test_bad_arguments() -> None:
     empty = Beams().segments(cam.position)
     bins = bin_segments(empty, cam, tile=4)
     assert len(bins.tile_items) == 0 and len(bins.tile_offsets) == 5
+
+
+def test_grouped_steps_give_the_same_lists(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(12)
+    cam = Camera(position=(0, 0, 0), look_at=(0, 0, -1), fov=60, width=90, height=70)
+    seg = scene(rng, cam).segments(cam.position)
+    whole = bin_segments(seg, cam, tile=8)
+    monkeypatch.setattr("beamsl.binning._MAX_ROWS", 7)
+    monkeypatch.setattr("beamsl.binning._CHUNK", 50)
+    steps = bin_segments(seg, cam, tile=8)
+    assert whole.stats == steps.stats and whole.stats["pairs"] > 1000
+    np.testing.assert_array_equal(whole.tile_offsets, steps.tile_offsets)
+    np.testing.assert_array_equal(whole.tile_items, steps.tile_items)
