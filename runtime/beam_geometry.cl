@@ -83,6 +83,32 @@ BSL_FORCE_INLINE vfloat bsl_chord_series(vfloat h2, __constant const float *c, i
     return r;
 }
 
+/* atan(z) for z in [0, 1] and sin/cos of h in [0, pi/2 + eps], inline (Cephes atanf,
+ * sinf, cosf: within 2 ulp): the library calls would spill every live vector. */
+BSL_FORCE_INLINE vfloat bsl_atan01(vfloat z)
+{
+    vint big = z > 0.414213562f;                                /* tan(pi/8) */
+    vfloat x = select(z, (z - 1.0f) / (z + 1.0f), big);
+    vfloat x2 = x * x;
+    vfloat p = ((8.05374449538e-2f * x2 - 1.38776856032e-1f) * x2 + 1.99777106478e-1f) * x2
+               - 3.33329491539e-1f;
+    return select(VF(0.0f), VF(0.785398163f), big) + (p * x2 * x + x);
+}
+
+BSL_FORCE_INLINE vfloat bsl_sincos_half_pi(vfloat h, vfloat *c)
+{
+    vint hi = h > 0.785398163f;                                 /* pi/4: swap sin, cos */
+    /* pi/2 - h in two parts (the first difference is exact) keeps cos(h) near pi/2 */
+    vfloat x = select(h, (1.57079637f - h) - 4.37113883e-8f, hi);
+    vfloat x2 = x * x;
+    vfloat sn = ((-1.9515295891e-4f * x2 + 8.3321608736e-3f) * x2 - 1.6666654611e-1f) * x2 * x
+                + x;
+    vfloat cs = ((2.443315711809948e-5f * x2 - 1.388731625493765e-3f) * x2
+                 + 4.166664568298827e-2f) * x2 * x2 - 0.5f * x2 + 1.0f;
+    *c = select(cs, sn, hi);
+    return select(sn, cs, hi);
+}
+
 /* The tube density across the chord over [x0, x1] (inside [-1, 1], the full tube chord):
  * 1 / sqrt(1 - x^2) for the box kernel, 2 sqrt(1 - x^2) for Epanechnikov.  Returns its
  * mean; *offset is its centroid's distance from the interval's middle and *width sqrt(3)
@@ -104,7 +130,7 @@ BSL_FORCE_INLINE vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, 
     vfloat sd = ratio * dx;                                     /* sin(dphi) */
     vint acute = opc > sd;                                      /* dphi < pi / 2 */
     vfloat z = fmin(sd, opc) / fmax(fmax(sd, opc), VF(BSL_TINY));
-    vfloat at = atan(z);
+    vfloat at = bsl_atan01(z);
     vfloat atanc = select(at / select(VF(1.0f), z, z > 0.0f), 1.0f - z * z * (1.0f / 3.0f),
                           z < BSL_ATANC_SERIES);
     vfloat slope = select((M_PI_F - 2.0f * at) / fmax(dx, VF(BSL_TINY)),
@@ -113,7 +139,7 @@ BSL_FORCE_INLINE vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, 
     /* h = dphi / 2; tau = h tan(phi_m) at the middle angle, |tau| <= h cot(h) */
     vfloat h = 0.5f * slope * dx;
     vfloat ch;
-    vfloat sh = sincos(h, &ch);
+    vfloat sh = bsl_sincos_half_pi(h, &ch);
     ch = fmax(ch, VF(0.0f));
     vfloat sinc = select(sh / h, VF(1.0f), h == 0.0f);
     vfloat h2 = h * h;

@@ -394,6 +394,38 @@ def test_chord_series_match_their_closed_forms() -> None:
         np.testing.assert_allclose(series, closed, rtol=1e-12, err_msg=name)
 
 
+@pytest.mark.parametrize("lanes", [1, 16])
+def test_inline_atan_and_sincos_against_float64(lanes: int) -> None:
+    x = np.concatenate([np.linspace(0.0, 1.0, 40001), [1e-30, 1e-8, 0.414213562, 0.41421357]])
+    h = np.concatenate([np.linspace(0.0, math.pi / 2 + 1e-6, 40001), [1e-30, 0.785398163]])
+    n = max(len(x), len(h))
+    x = np.resize(x, n).astype(np.float32)
+    h = np.resize(h, n).astype(np.float32)
+    src = """__kernel void k(__global const float *x, __global const float *h,
+                       __global float *at, __global float *sn, __global float *cs) {
+        int i = get_global_id(0) * BSL_LANES;
+        vfloat c, s = bsl_sincos_half_pi(BSL_VLOAD(h + i), &c);
+        BSL_VSTORE(bsl_atan01(BSL_VLOAD(x + i)), at + i);
+        BSL_VSTORE(s, sn + i); BSL_VSTORE(c, cs + i);
+    }"""
+    pad = -n % 16
+    x, h = np.pad(x, (0, pad)), np.pad(h, (0, pad))
+    outs = [np.empty(len(x), np.float32) for _ in range(3)]
+    run_kernel(build_kernel(src, "k", lanes, ["beam_geometry.cl"]), len(x) // lanes, [x, h], outs)
+    at, sn, cs = (o.astype(np.float64) for o in outs)
+    x64, h64 = x.astype(np.float64), h.astype(np.float64)
+    u = 2.0 ** -24  # float32 rounding, relative
+
+    def rel(got: np.ndarray, want: np.ndarray) -> float:
+        return float(np.max(np.abs(got - want) / np.maximum(np.abs(want), 1e-30)) / u)
+
+    assert rel(at, np.arctan(x64)) < 4      # PoCL's atan: 1.1
+    assert rel(sn, np.sin(h64)) < 3         # PoCL's sin: 1.9
+    assert np.max(np.abs(cs - np.cos(h64))) / u < 2  # absolute: h itself is rounded
+    away = np.cos(h64) > 0.01
+    assert rel(cs[away], np.cos(h64)[away]) < 4
+
+
 def test_opencl_chord_coefficients_are_the_series() -> None:
     # the float32 tables of runtime/beam_geometry.cl: the first n coefficients, rounded,
     # with n enough that the next term is below float32 rounding at h = pi/2
