@@ -162,11 +162,12 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
-    from .optimise import Specialisation
+    from .optimise import PASSES, RENDER_PASSES, Specialisation
     from .printer import body_text, program_text
     sh = _compile(args, args.file)
     _print_diags(sh.diagnostics, sh.sources, False)
     spec = None
+    passes = PASSES if args.opt0 else RENDER_PASSES  # what the renderer would build
     if not args.opt0:
         values: dict[str, Any] = {}
         scene: dict[str, Any] = {}
@@ -187,9 +188,9 @@ def cmd_compile(args: argparse.Namespace) -> int:
     elif args.emit == "ir":
         text = program_text(sh.program, typed=True)
     elif args.emit == "opt-ir":
-        text = body_text(sh.optimised_body(spec))
+        text = body_text(sh.optimised_body(spec, passes))
     else:
-        text = sh.kernel(spec, lanes=args.lanes).source
+        text = sh.kernel(spec, lanes=args.lanes, passes=passes).source
     if args.output:
         from .atomic import atomic_write_text
         atomic_write_text(args.output, text)

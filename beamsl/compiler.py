@@ -117,7 +117,7 @@ class Shader:
         """The shader body after ``passes`` (see beamsl.optimise) under ``spec``."""
         return optimise(self.program, spec, passes, self.result.kind)
 
-    def kernel(self, spec: Specialisation | None, *, lanes: int = 16, tile: int = 16,
+    def kernel(self, spec: Specialisation | None, *, lanes: int = 16, tile: int = 32,
                passes: tuple[str, ...] = PASSES, all_pairs: bool = False,
                debug_nan: bool = False, kernel_model: int = 1) -> KernelSource:
         """Generated OpenCL for this shader under ``spec``; cached by content."""
@@ -129,7 +129,8 @@ class Shader:
                                        (() if "inline" in passes else ("inline",)))
             ks = generate(body, self.decl, self.result.kind, lanes=lanes, tile=tile,
                           writes_radiance=self.result.writes_radiance, all_pairs=all_pairs,
-                          debug_nan=debug_nan, kernel_model=kernel_model)
+                          debug_nan=debug_nan, kernel_model=kernel_model,
+                          hoist="hoist" in passes)
             self._kernels[key] = ks
         return ks
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from . import ast as A
 from .codegen_cl import CodeGen, KernelInterface, read_runtime
+from .optimise import hoist_per_beam
 from .shader_kinds import ShaderKind
 from .types import Type
 
@@ -32,6 +33,7 @@ class KernelSource:
     beam_stride: int = len(BEAM_ROWS)  # floats per beam in the beam buffer
     attribute_rows: dict[str, list[int]] = field(default_factory=dict)
     attribute_types: dict[str, Type] = field(default_factory=dict)
+    prepass: bool = False  # has a bsl_beam_prepass kernel to run before bsl_render
 
     @property
     def items_per_tile(self) -> int:
@@ -39,14 +41,21 @@ class KernelSource:
 
 
 def generate(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: int = 16,
-             tile: int = 16, writes_radiance: bool = False, all_pairs: bool = False,
-             debug_nan: bool = False, kernel_model: int = 1) -> KernelSource:
-    """OpenCL C source for ``body`` (optimised, inlined) inside the beam loop."""
+             tile: int = 32, writes_radiance: bool = False, all_pairs: bool = False,
+             debug_nan: bool = False, kernel_model: int = 1,
+             hoist: bool = False) -> KernelSource:
+    """OpenCL C source for ``body`` (optimised, inlined) inside the beam loop; with
+    ``hoist``, its per-beam declarations (``optimise.hoist_per_beam``) run once per beam in
+    the ``bsl_beam_prepass`` kernel, which stores them in the beam records."""
     if tile % lanes:
         raise ValueError("tile size must be a multiple of the lane count")
     gen = CodeGen(body, shader, kind)
+    pre, rest = hoist_per_beam(body) if hoist else ([], body)
+    gen.indent = 1
+    gen.block(A.Block(list(pre), span=body.span))
+    pre_lines, gen.lines = gen.lines, []
     gen.indent = 2
-    gen.block(body)
+    gen.block(rest)
     if writes_radiance:
         contrib = ["o_radiance_r", "o_radiance_g", "o_radiance_b"]
     else:
@@ -72,6 +81,16 @@ def generate(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: in
             for c, r in zip("xyz", rows[name]):
                 attr_loads.append(f"const float a_{name}_{c} = beams[b * BSL_BEAM_STRIDE + {r}];")
 
+    hoisted_loads, hoisted_stores = [], []
+    for st in pre:
+        is_int = st.symbol.type in (Type.INT, Type.BOOL)
+        for nm in gen.local_names(st.symbol):
+            at = f"beams[b * BSL_BEAM_STRIDE + {next_row}]"
+            hoisted_loads.append(f"const int {nm} = as_int({at});" if is_int else
+                                 f"const float {nm} = {at};")
+            hoisted_stores.append(f"{at} = {'as_float(' + nm + ')' if is_int else nm};")
+            next_row += 1
+
     scalar_params = "".join(f",\n    const {ct} {nm}" for ct, nm, _ in iface.scalar_args)
     tex_params = ""
     if iface.textures:
@@ -80,7 +99,29 @@ def generate(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: in
     stride = -(-next_row // 4) * 4  # whole 16-byte groups
     loads = "\n".join(f"        const float b_{r} = beams[b * BSL_BEAM_STRIDE + {i}];"
                       for i, r in enumerate(BEAM_ROWS))
-    attr_src = "\n".join("        " + x for x in attr_loads)
+    attr_src = "\n".join("        " + x for x in attr_loads + hoisted_loads)
+    prepass = ""
+    if pre:
+        pre_loads = "\n".join(f"    const float b_{r} = beams[b * BSL_BEAM_STRIDE + {i}];"
+                              for i, r in enumerate(BEAM_ROWS))
+        pre_attrs = "\n".join("    " + x for x in attr_loads)
+        pre_body = "\n".join(pre_lines)
+        pre_stores = "\n".join("    " + x for x in hoisted_stores)
+        prepass = f"""
+/* Once per beam: the shader's per-beam values, stored after the beam's own. */
+__kernel void bsl_beam_prepass(
+    __global float* restrict beams, __global const int* restrict beam_ids, const int nbeams,
+    const float cam_x, const float cam_y, const float cam_z{tex_params}{scalar_params})
+{{
+    const int b = get_global_id(0);
+    if (b >= nbeams) return;
+{pre_loads}
+    const int b_id = beam_ids[b];
+{pre_attrs}
+{pre_body}
+{pre_stores}
+}}
+"""
     loop_head = ("for (int k = 0; k < nbeams; ++k) {\n        const int b = k;" if all_pairs else
                  "const int k0 = tile_offsets[tile], k1 = tile_offsets[tile + 1];\n"
                  "    for (int k = k0; k < k1; ++k) {\n        const int b = tile_items[k];")
@@ -195,4 +236,5 @@ __kernel void bsl_render(
     }}
 }}
 """
-    return KernelSource(src, body_src, iface, lanes, tile, stride, rows, attr_types)
+    return KernelSource(src + prepass, body_src, iface, lanes, tile, stride, rows, attr_types,
+                        prepass=bool(pre))

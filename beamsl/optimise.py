@@ -12,6 +12,9 @@ known (OSL's runtime-optimiser model).
 - ``fold``: constant folding with the interpreter's semantics; ``if`` on a constant
   keeps one branch.
 - ``dce``: locals never read, and their assignments, are removed.
+- ``hoist`` (render kernels only; applied by kernel.py): per-beam declarations that call
+  builtins run once per beam in a pre-pass kernel (``hoist_per_beam``), not once per
+  block of pixels.
 
 Each pass returns the body it produced, so ``beamslc compile --emit opt-ir`` can print
 the result of any prefix of the pipeline.
@@ -32,7 +35,7 @@ from .shader_kinds import ShaderKind
 from .types import Rate, Type
 
 PASSES = ("inline", "specialise", "fold", "dce")
-RENDER_PASSES = ("fuse",) + PASSES
+RENDER_PASSES = ("fuse",) + PASSES + ("hoist",)
 
 
 @dataclass
@@ -683,3 +686,47 @@ def value_rates(body: A.Block) -> dict[int, Rate]:
         if isinstance(n, A.VarDecl) and n.symbol is not None:
             rates.setdefault(id(n.symbol), Rate.CONSTANT)
     return rates
+
+
+def hoist_per_beam(body: A.Block) -> tuple[list[A.VarDecl], A.Block]:
+    """Split off the render kernel's per-beam pre-pass: the top-level declarations of
+    locals that hold one value per beam (rate <= BEAM), are never assigned again, read
+    only per-beam and per-scene values and other hoisted locals, and call a builtin (so
+    that loading the value beats recomputing it). Returns them, in order, and the rest."""
+    rates = value_rates(body)
+    assigned: set[int] = set()
+    for n in A.walk(body):
+        if isinstance(n, A.Assign):
+            t = n.target
+            while isinstance(t, (A.Member, A.Index)):
+                t = t.obj
+            if isinstance(t, A.Name) and t.ref is not None:
+                assigned.add(id(t.ref))
+    hoisted: set[int] = set()
+    pre: list[A.VarDecl] = []
+    rest: list[A.Stmt] = []
+    for st in body.body:
+        sym = st.symbol if isinstance(st, A.VarDecl) else None
+        if (sym is not None and st.init is not None and sym.kind == "local"
+                and rates.get(id(sym), Rate.SAMPLE) <= Rate.BEAM and id(sym) not in assigned
+                and _per_beam(st.init, hoisted)
+                and any(isinstance(n, A.Call) for n in A.walk(st.init))):
+            hoisted.add(id(sym))
+            pre.append(st)
+        else:
+            rest.append(st)
+    return pre, A.Block(rest, span=body.span)
+
+
+def _per_beam(e: A.Expr, hoisted: set[int]) -> bool:
+    for n in A.walk(e):
+        if isinstance(n, A.Name):
+            s = n.ref
+            if s is None or s.kind == "output":
+                return False
+            if s.kind in ("local", "outparam"):
+                if id(s) not in hoisted:
+                    return False
+            elif s.kind != "const" and s.rate > Rate.BEAM:
+                return False
+    return True

@@ -226,7 +226,8 @@ def specialisation(shader: Shader, values: Mapping[str, Any], medium: Medium,
 
 
 def render_passes(options: RenderOptions) -> tuple[str, ...]:
-    """Optimiser passes of the render kernel: with ``fuse`` unless specialisation is off."""
+    """Optimiser passes of the render kernel: with ``fuse`` and ``hoist`` unless
+    specialisation is off."""
     return RENDER_PASSES if options.specialise else PASSES
 
 

@@ -183,24 +183,29 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     f, r, u = camera.basis()
     depth_buf = buf(np.asarray(tmax, dtype=np.float32).reshape(-1) if has_depth
                     else np.zeros(1, np.float32))
-    args: list[Any] = [out_buf, np.int32(W), np.int32(H), np.int32(tiles_x), np.int32(0),
-                       buf(offsets), buf(items), buf(beam_buf), buf(ids),
-                       np.int32(len(seg.radius)), depth_buf, np.int32(has_depth),
-                       *[np.float32(x) for x in camera.position],
-                       *[np.float32(x) for x in f], *[np.float32(x) for x in r],
-                       *[np.float32(x) for x in u],
-                       np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(W / H)]
+    beams_dev = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=beam_buf)
+    ids_dev = buf(ids)
+    cam_pos = [np.float32(x) for x in camera.position]
+    extra: list[Any] = []  # textures and scalar arguments, shared with the pre-pass
     if ks.iface.textures:
         tset = TextureSet()
         for name in ks.iface.textures:
             bt = textures[name]
             tset.add(bt.texture, bt.wrap)
         table = tset.table
-        args += [buf(tset.texels.astype(np.float32)), buf(table[:, 0].copy()),
-                 buf(table[:, 1].copy()), buf(table[:, 2].copy())]
+        extra += [buf(tset.texels.astype(np.float32)), buf(table[:, 0].copy()),
+                  buf(table[:, 1].copy()), buf(table[:, 2].copy())]
     scene = scene_globals(medium, options)
     for ct, name, key in ks.iface.scalar_args:
-        args.append(_scalar(key, values, scene, ct))
+        extra.append(_scalar(key, values, scene, ct))
+    queue_prepass(prg, queue, ks, beams_dev, ids_dev, len(seg.radius), cam_pos, extra)
+    args: list[Any] = [out_buf, np.int32(W), np.int32(H), np.int32(tiles_x), np.int32(0),
+                       buf(offsets), buf(items), beams_dev, ids_dev,
+                       np.int32(len(seg.radius)), depth_buf, np.int32(has_depth), *cam_pos,
+                       *[np.float32(x) for x in f], *[np.float32(x) for x in r],
+                       *[np.float32(x) for x in u],
+                       np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(W / H),
+                       *extra]
     nan_buf = None
     if options.debug_nan:
         nan_report = np.array([-1, -1], dtype=np.int32)
@@ -241,6 +246,18 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
             stats["nan_pixel"] = (int(rep[0] % W), int(rep[0] // W))
             stats["nan_segment"] = int(rep[1])
     return RenderResult(out, stats)
+
+
+def queue_prepass(prg: Any, queue: Any, ks: KernelSource, beams_dev: Any, ids_dev: Any,
+                  nbeams: int, cam_pos: list[Any], extra: list[Any]) -> None:
+    """Enqueue ``bsl_beam_prepass`` (when the kernel has one) over every beam: it fills
+    the beam records' per-beam shader values before ``bsl_render`` reads them."""
+    import pyopencl as cl
+    if not ks.prepass or nbeams == 0:
+        return
+    kern = cl.Kernel(prg, "bsl_beam_prepass")
+    kern.set_args(beams_dev, ids_dev, np.int32(nbeams), *cam_pos, *extra)
+    cl.enqueue_nd_range_kernel(queue, kern, (-(-nbeams // 64) * 64,), None)
 
 
 def _subset(seg: Any, keep: np.ndarray) -> Any:

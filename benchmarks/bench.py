@@ -10,14 +10,15 @@ compilation is reported in its own table), the time split into binning and kerne
 error, and each peer's time as a ratio to beamsl's (peer / beamsl: above 1, beamsl is
 faster):
 
-1. beamsl with every optimisation off (all pairs, nothing specialised); when that would take
+1. beamsl with every optimisation off (all pairs, no wedge test, nothing specialised or
+   fused); when that would take
    longer than the plan's budget it is timed on a random subset of the beams and scaled by
    the exact (segment, tile) pair count, and the table says so;
 2. the vectorised NumPy Equation 3 (only where pixels x beams fits the plan's budget);
 3. the OpenCL ray marcher at equal error: the step count whose error against the
    quadrature matches beamsl's, found by doubling then bisection;
-4. the hand-written C loop (gcc -O3 -march=native, OpenMP) given beamsl's own tile lists:
-   compared kernel to kernel.
+4. the hand-written C loop (gcc -O3 -march=native, OpenMP) given beamsl's own tile lists
+   and doing its per-block wedge test: compared kernel to kernel.
 
 Also: warm start-up (two fresh processes sharing one PoCL cache: cold, then cache hit),
 peak memory of the dense scene (its configurations run in child processes), and whether

@@ -22,6 +22,7 @@ import beamsl
 from beamsl import ast as A
 from beamsl.builtins import BUILTINS, Overload
 from beamsl.render import BoundTexture, RenderOptions
+from beamsl.optimise import hoist_per_beam
 from beamsl.printer import body_text
 from beamsl.texture import texture_from_array
 from beamsl.types import Type
@@ -503,6 +504,50 @@ def test_fuse_merges_default_transmittances_only_where_nothing_else_sees_them(sr
     img = beamsl.render(sh, beams, cam, med).image
     assert ref.max() > 0
     assert float(np.linalg.norm(img - ref) / np.linalg.norm(ref)) <= 1e-5
+
+
+HOIST = """
+shader jitter(float amount = 0.3 [[ interactive ]], attribute float seed = 0.25,
+              color warm = color(1, 0.6, 0.3))
+{
+    float j = noise(float(beamID) * 0.37 + amount + seed);
+    color tint = warm * color(0.5 + 0.5 * sin(j * 6.0), 0.5 + 0.5 * cos(j * 4.0), j);
+    int k = int(floor(j * 7.0));
+    float w = pow(radius, 0.5) * float(k + 1);
+    float lane = sin(u * 3.0);                 // per pixel: stays
+    float again = sin(radius);                 // assigned twice: stays
+    again *= 2.0;
+    float maybe = cos(radius);                 // assigned under a per-pixel condition: stays
+    if (u > 0.5 * radius) maybe = 0.0;
+    fb = tint * w * (1.0 + 0.1 * lane + 0.1 * again + 0.1 * maybe) * exp(-sigma_t * v);
+}
+"""
+
+
+def test_per_beam_values_run_once_per_beam_in_a_prepass() -> None:
+    sh = compile_cached(HOIST)
+    pre, _ = hoist_per_beam(sh.optimised_body(specialisation_for(sh, None, None)))
+    assert [st.name for st in pre] == ["j", "tint", "k", "w"]
+    src = sh.opencl_source(medium=beamsl.Medium())
+    render_src, prepass_src = src.split("__kernel void bsl_beam_prepass(")
+    assert "bsl_noise1_s(" in prepass_src and "bsl_pow_s(" in prepass_src
+    body = render_src[render_src.index("__kernel void bsl_render("):]
+    assert "bsl_noise1" not in body and "bsl_pow_s(" not in body
+    assert "bsl_beam_prepass" not in sh.opencl_source(options=RenderOptions(specialise=False))
+    beams, cam, med = _scene()
+    beams = beamsl.Beams(beams.start, beams.direction, beams.length, beams.radius, beams.power,
+                         attributes={"seed": np.linspace(0.0, 2.0, len(beams.radius))})
+    images = []
+    for amount in (0.3, 1.7):
+        ref = beamsl.render(sh, beams, cam, med, params={"amount": amount},
+                            backend="interp").image
+        for spec in (True, False):
+            img = beamsl.render(sh, beams, cam, med, params={"amount": amount},
+                                options=RenderOptions(specialise=spec)).image
+            assert ref.max() > 0
+            assert float(np.linalg.norm(img - ref) / np.linalg.norm(ref)) <= 1e-5, spec
+        images.append(ref)
+    assert not np.allclose(images[0], images[1])
 
 
 # ------------------------------------------------------------------ defined edges at run time
