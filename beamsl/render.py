@@ -42,6 +42,9 @@ class RenderOptions:
     device: str | None = None
     progress: bool = False
     cull_tolerance: float = 0.0
+    # the render kernel's optimiser passes (beamsl.optimise.RENDER_PASSES names); None:
+    # all of them, or PASSES when ``specialise`` is off
+    passes: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.kernel not in KERNEL_MODELS:
@@ -53,6 +56,12 @@ class RenderOptions:
             raise BeamslError(f"cull_tolerance must be >= 0, got {self.cull_tolerance}")
         if self.tile < self.lanes or self.tile % self.lanes:
             raise BeamslError(f"tile ({self.tile}) must be a multiple of lanes ({self.lanes})")
+        if self.passes is not None:
+            unknown = sorted(set(self.passes) - set(RENDER_PASSES))
+            if unknown:
+                raise BeamslError(f"unknown optimiser pass '{unknown[0]}' (choose from "
+                                  f"{', '.join(RENDER_PASSES)})")
+            self.passes = tuple(self.passes)
         for name in ("time", "frame"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float, np.integer, np.floating))
@@ -226,8 +235,10 @@ def specialisation(shader: Shader, values: Mapping[str, Any], medium: Medium,
 
 
 def render_passes(options: RenderOptions) -> tuple[str, ...]:
-    """Optimiser passes of the render kernel: with ``fuse`` and ``hoist`` unless
-    specialisation is off."""
+    """Optimiser passes of the render kernel: ``options.passes`` if given, else with
+    ``fuse`` and ``hoist`` unless specialisation is off."""
+    if options.passes is not None:
+        return options.passes
     return RENDER_PASSES if options.specialise else PASSES
 
 

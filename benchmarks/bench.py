@@ -87,6 +87,7 @@ class Plan:
     unopt_seconds: float        # the unoptimised baseline is subset-scaled beyond this
     max_steps: int = 1 << 14    # the ray marcher's search stops here
     startup_size: tuple[int, int, int] = (64, 36, 500)
+    ablation_size: tuple[int, int, int] = (1280, 720, 10000)
 
 
 def _c(scene: str, res: tuple[int, int], counts: Sequence[int],
@@ -99,7 +100,7 @@ PLANS = {
     "smoke": Plan("smoke", tuple(_c("spot", (64, 36), [200, 800]) + _c("curved", (64, 36), [60])
                                  + _c("dense", (96, 54), [3000])),
                   numpy_pairs=2e6, unopt_seconds=0.3, max_steps=1 << 12,
-                  startup_size=(32, 18, 100)),
+                  startup_size=(32, 18, 100), ablation_size=(64, 36, 200)),
     "quick": Plan("quick", tuple(_c("spot", LOW, [1000, 10000]) + _c("spot", HD, [10000])
                                  + _c("curved", LOW, [1000, 4000]) + _c("dense", HD, [100000])),
                   numpy_pairs=6e7, unopt_seconds=3.0),
@@ -451,6 +452,53 @@ def warm_startup(size: tuple[int, int, int]) -> list[dict[str, Any]]:
     return out
 
 
+JITTER_SHADER = """\
+// a per-beam hue and weight: per-beam values the pre-pass computes once per beam
+shader jitter(float amount = 0.3)
+{
+    float j = noise(float(beamID) * 0.37 + amount);
+    color tint = color(0.5 + 0.5 * sin(j * 6.0), 0.5 + 0.5 * cos(j * 4.0),
+                       0.5 + 0.5 * sin(j * 9.0));
+    float w = pow(radius * 40.0, 0.5);
+    fb = tint * w * exp(-sigma_t * v);
+}
+"""
+
+
+def ablation(size: tuple[int, int, int], repeats: int = 3) -> list[dict[str, Any]]:
+    """Kernel and total time of the spot scene with one render optimisation left out at a
+    time (``RenderOptions.passes``; binning off is column (1) of the main table)."""
+    from beamsl.optimise import RENDER_PASSES
+    width, height, count = size
+    scene = scenes.SpotFog()
+    cam = scenes.camera(width, height)
+    beams = scene.beams(count, scene.radius(count))
+    cases = [("physical", scene.shader_source, "all passes", RENDER_PASSES),
+             ("physical", scene.shader_source, "without fuse",
+              tuple(p for p in RENDER_PASSES if p != "fuse")),
+             ("physical", scene.shader_source, "without specialise (medium as arguments)",
+              tuple(p for p in RENDER_PASSES if p != "specialise")),
+             ("jitter", JITTER_SHADER, "all passes", RENDER_PASSES),
+             ("jitter", JITTER_SHADER, "without hoist",
+              tuple(p for p in RENDER_PASSES if p != "hoist"))]
+    shaders = {name: beamsl.compile(src) for name, src, _, _ in cases}
+    times: dict[int, list[tuple[float, float]]] = {i: [] for i in range(len(cases))}
+    for rep in range(repeats + 1):  # taken in turn, the first round a warm-up
+        for i, (name, _, _, passes) in enumerate(cases):
+            result = beamsl.render(shaders[name], beams, cam, scene.medium,
+                                   options=beamsl.RenderOptions(passes=passes))
+            if rep:
+                times[i].append((result.stats["render_s"], result.stats["total_s"]))
+    out = []
+    for i, (name, _, label, _) in enumerate(cases):
+        kernel, total = np.median(np.array(times[i]), axis=0)
+        base = np.median([t[0] for t in times[0 if name == "physical" else 3]])
+        out.append(dict(shader=name, variant=label, kernel_s=float(kernel),
+                        total_s=float(total), kernel_ratio=float(kernel / base),
+                        size=f"{width}x{height}, {count} beams"))
+    return out
+
+
 def run_child_config(cfg: Config, plan: Plan, bench: "Bench") -> Row:
     """Measure ``cfg`` in a fresh process (so its peak memory is its own); its cold-compile
     records and kernel binaries join ``bench``'s."""
@@ -572,7 +620,7 @@ def target_lines(rows: list[Row]) -> list[str]:
 
 def report(plan: Plan, rows: list[Row], cold: list[dict[str, Any]],
            startup: list[dict[str, Any]], vectors: list[dict[str, Any]],
-           machine: str) -> list[str]:
+           machine: str, ablations: list[dict[str, Any]] | None = None) -> list[str]:
     """The whole report as Markdown lines."""
     out = [f"## beamsl benchmark, plan '{plan.name}'", "", machine, "",
            "Times are milliseconds, medians of n repeats after a warm-up. Ratios are peer time "
@@ -584,6 +632,13 @@ def report(plan: Plan, rows: list[Row], cold: list[dict[str, Any]],
            ""]
     out += results_table(rows)
     out += ["", "Targets:"] + target_lines(rows)
+    if ablations:
+        out += ["", f"What each render pass buys (spot scene, {ablations[0]['size']}; "
+                "ratio: kernel time / the same shader's with all passes):", ""]
+        out += table(["shader", "passes", "kernel ms", "total ms", "kernel ratio"],
+                     [[a["shader"], a["variant"], f"{a['kernel_s'] * 1e3:.0f}",
+                       f"{a['total_s'] * 1e3:.0f}", f"{a['kernel_ratio']:.2f}x"]
+                      for a in ablations])
     out += ["", "Cold compile (first render of each kernel variant, tiny scene; PoCL cache "
             "empty at the start of the run):", ""]
     out += table(["kernel", "resolution", "program build s", "first render s",
@@ -757,10 +812,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         log(f"{cfg.label}: beamsl {row.beamsl.total:.3f} s, error {_err(row.error)} "
             f"[{time.perf_counter() - t0:.1f} s]")
     startup = warm_startup(plan.startup_size)
+    ablations = ablation(plan.ablation_size) if not args.only else []
     for (w, h), cache in bench.march_cache.items():
         bench.march_curves[f"{w}x{h}"] = [(s, e, t) for s, (e, t) in cache.items() if s >= 8]
     vectors = vector_report(bench.binaries)
-    lines = report(plan, rows, bench.cold, startup, vectors, machine_line())
+    lines = report(plan, rows, bench.cold, startup, vectors, machine_line(), ablations)
     if failed:
         lines += ["", "Failed configurations:", ""] + [f"- {f}" for f in failed]
     lines += ["", f"Whole run: {time.perf_counter() - started:.0f} s."]
@@ -771,7 +827,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         args.json.write_text(json.dumps(dict(
             plan=plan.name, rows=[row_to_dict(r) for r in rows], cold=bench.cold,
-            startup=startup, vectors=vectors, march=bench.march_curves), indent=1))
+            startup=startup, vectors=vectors, march=bench.march_curves,
+            ablation=ablations), indent=1))
     if args.plot:
         plot(rows, bench.march_curves, args.plot)
     if temp is not None:

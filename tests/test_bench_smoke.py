@@ -68,6 +68,12 @@ def test_smoke_run_reports_every_row_and_peer(tmp_path: Path) -> None:
     assert _finite_positive(first["wall_s"]) and _finite_positive(second["wall_s"])
     assert second["build_s"] < first["build_s"]  # the second process hit PoCL's cache
     assert data["vectors"] and all("zmm" in v or "note" in v for v in data["vectors"])
+    ablation = {(a["shader"], a["variant"]): a for a in data["ablation"]}
+    assert len(ablation) == 5
+    assert all(_finite_positive(a["kernel_s"]) and _finite_positive(a["kernel_ratio"])
+               for a in ablation.values())
+    assert ablation[("physical", "all passes")]["kernel_ratio"] == 1.0
+    assert "What each render pass buys" in out_md.read_text()
     text = out_md.read_text()
     assert text.count("\n| spot |") == 2 and "\n| curved |" in text and "\n| dense |" in text
     assert "Targets:" in text and "Warm start-up" in text

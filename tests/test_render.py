@@ -62,9 +62,13 @@ def test_lanes_and_optimisation_levels_agree() -> None:
     med = beamsl.Medium(sigma_s=0.3, sigma_a=0.1, phase="hg", g=0.2)
     ref = beamsl.render(PHYSICAL, beams, CAMERA, med, backend="interp").image
     for opts in (RenderOptions(lanes=1), RenderOptions(lanes=4), RenderOptions(lanes=8, tile=8),
-                 RenderOptions(specialise=False), RenderOptions(binning=False, specialise=False)):
+                 RenderOptions(specialise=False), RenderOptions(binning=False, specialise=False),
+                 RenderOptions(tile=16), RenderOptions(passes=("inline",)),
+                 RenderOptions(passes=("fuse", "inline", "fold"))):
         img = beamsl.render(PHYSICAL, beams, CAMERA, med, options=opts).image
         assert rel_l2(img, ref) <= 1e-5, opts
+    with pytest.raises(beamsl.BeamslError, match="unknown optimiser pass 'fusion'"):
+        RenderOptions(passes=("fusion",))
 
 
 def _small(scene: beamsl.Scene, beams: int) -> beamsl.Scene:
