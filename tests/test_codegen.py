@@ -550,6 +550,19 @@ def test_per_beam_values_run_once_per_beam_in_a_prepass() -> None:
     assert not np.allclose(images[0], images[1])
 
 
+def test_prepass_reads_textures_and_spline_knots() -> None:
+    sh = compile_cached('shader texb(string map = "ramp", float k = 0.7 [[ interactive ]]) {\n'
+                        '    float t = tex(map, fract(float(beamID) * 0.31 + k)).g;\n'
+                        '    float s = spline("catmull-rom", t, 0.2, 0.4, 1.0, 0.7, 0.1);\n'
+                        '    fb = color(t, s, 1.0) * exp(-sigma_t * v);\n}')
+    assert "bsl_beam_prepass" in sh.opencl_source(medium=beamsl.Medium(), params={"map": "ramp"})
+    beams, cam, med = _scene()
+    ref = beamsl.render(sh, beams, cam, med, textures=TEXTURES, backend="interp").image
+    img = beamsl.render(sh, beams, cam, med, textures=TEXTURES).image
+    assert ref.max() > 0
+    assert float(np.linalg.norm(img - ref) / np.linalg.norm(ref)) <= 1e-5
+
+
 # ------------------------------------------------------------------ defined edges at run time
 
 EDGE_INPUTS = np.array([-4.0, 0.0, -0.0, 2.0, -2.0, 1000.0, -1000.0, 88.5, 1e-6, -8.0, 0.5, 1.0,
