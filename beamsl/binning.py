@@ -22,6 +22,8 @@ A capsule that contains the eye, or nearly touches it, covers every tile.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,7 +33,8 @@ from .beams import Segments
 from .camera import Camera
 from .diagnostics import BeamslError
 
-_CHUNK = 1 << 17          # segments per vectorised step
+_CHUNK = 1 << 15          # segments per vectorised step (and per thread)
+_MAX_THREADS = 8
 _MAX_ROWS = 1 << 16       # (segment, tile row) pairs per step: small enough that malloc
                           # reuses its buffers (fresh ones page-fault: 2x slower at 1e5)
 _REL_PAD = 1e-4           # radius padding, relative
@@ -262,25 +265,22 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     last = np.minimum(first + tile, h) - 1
     ty_a = (1 - 2 * (first + 0.5) / h) * camera.tan_half_fov + pad_y
     ty_b = (1 - 2 * (last + 0.5) / h) * camera.tan_half_fov - pad_y
-    q_max2 = 1 + np.maximum(tx_a ** 2, tx_b ** 2)[None, :] + np.maximum(ty_a ** 2, ty_b ** 2)[:, None]
-
-    stats = dict(segments=len(seg), culled_behind=0, culled_frustum=0, culled_depth=0,
-                 covers_all=0, candidate_pairs=0, culled_refine=0, culled_depth_pairs=0)
-    tiles_out: list[np.ndarray] = []
-    items_out: list[np.ndarray] = []
-    for lo in range(0, len(seg), _CHUNK):
+    def one_chunk(lo: int) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, int]]:
         hi = min(lo + _CHUNK, len(seg))
+        st = dict.fromkeys(stats, 0)
+        tiles_out: list[np.ndarray] = []
+        items_out: list[np.ndarray] = []
         start = seg.start[lo:hi].astype(np.float64) + shift
         end = start + seg.direction[lo:hi].astype(np.float64) * seg.length[lo:hi, None]
         fp = _footprints(start @ basis, end @ basis, seg.radius[lo:hi].astype(np.float64),
                          camera, tile, far)
-        stats["culled_behind"] += fp.behind
-        stats["culled_frustum"] += fp.frustum
-        stats["culled_depth"] += fp.depth
-        stats["covers_all"] += fp.everywhere
+        st["culled_behind"] += fp.behind
+        st["culled_frustum"] += fp.frustum
+        st["culled_depth"] += fp.depth
+        st["covers_all"] += fp.everywhere
         live = np.flatnonzero(fp.live)
         nrows = fp.r1[live] - fp.r0[live] + 1
-        stats["candidate_pairs"] += int((nrows * (fp.c1[live] - fp.c0[live] + 1)).sum())
+        st["candidate_pairs"] += int((nrows * (fp.c1[live] - fp.c0[live] + 1)).sum())
         group = (np.cumsum(nrows) - nrows) // _MAX_ROWS
         cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(live)]])
         for g0, g1 in zip(cuts[:-1], cuts[1:]):
@@ -288,17 +288,34 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
                                           ty_a, ty_b)
             boxed = int((fp.c1[sid] - fp.c0[sid] + 1).sum())
             cnt = np.maximum(ce - cs + 1, 0)
-            stats["culled_refine"] += boxed - int(cnt.sum())
+            st["culled_refine"] += boxed - int(cnt.sum())
             rep = np.repeat(np.arange(len(sid)), cnt)
             col = cs[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
             tile_id = row[rep] * tiles_x + col
             sid = sid[rep]
             if tile_far is not None:
                 deep = fp.dmin[sid] > tile_far[tile_id]
-                stats["culled_depth_pairs"] += int(deep.sum())
+                st["culled_depth_pairs"] += int(deep.sum())
                 tile_id, sid = tile_id[~deep], sid[~deep]
             tiles_out.append(tile_id)
             items_out.append((sid + lo).astype(np.int32))
+        return tiles_out, items_out, st
+
+    stats = dict(segments=0, culled_behind=0, culled_frustum=0, culled_depth=0,
+                 covers_all=0, candidate_pairs=0, culled_refine=0, culled_depth_pairs=0)
+    chunks = range(0, len(seg), _CHUNK)
+    workers = min(len(chunks), os.cpu_count() or 1, _MAX_THREADS)
+    if workers > 1:  # NumPy releases the GIL in its array loops
+        with ThreadPoolExecutor(workers) as pool:
+            done = list(pool.map(one_chunk, chunks))
+    else:
+        done = [one_chunk(lo) for lo in chunks]
+    tiles_out = [t for d in done for t in d[0]]
+    items_out = [i for d in done for i in d[1]]
+    for d in done:
+        for k, v in d[2].items():
+            stats[k] += v
+    stats["segments"] = len(seg)
     tile_ids = np.concatenate(tiles_out) if tiles_out else np.zeros(0, np.int64)
     items = np.concatenate(items_out) if items_out else np.zeros(0, np.int32)
     if len(items) > np.iinfo(np.int32).max:
