@@ -122,9 +122,28 @@ __kernel void bsl_beam_prepass(
 {pre_stores}
 }}
 """
-    loop_head = ("for (int k = 0; k < nbeams; ++k) {\n        const int b = k;" if all_pairs else
-                 "const int k0 = tile_offsets[tile], k1 = tile_offsets[tile + 1];\n"
-                 "    for (int k = k0; k < k1; ++k) {\n        const int b = tile_items[k];")
+    # the work-group (one tile) fetches a batch of its beams' indices and wedges into local
+    # memory together, then each work-item walks the batch: one pass over the tile's list
+    # per group, not one per work-item
+    first_b = "k0 + lid" if all_pairs else "tile_items[k0 + lid]"
+    k_range = ("0, k_end = nbeams" if all_pairs else
+               "tile_offsets[tile], k_end = tile_offsets[tile + 1]")
+    loop_head = f"""__local int batch_b[BSL_BATCH];
+    __local float4 batch_w[BSL_BATCH];
+    const int lid = get_local_id(0);
+    const int k_begin = {k_range};
+    for (int k0 = k_begin; k0 < k_end; k0 += BSL_BATCH) {{
+    const int nb = min(BSL_BATCH, k_end - k0);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (lid < nb) {{
+        const int bl = {first_b};
+        batch_b[lid] = bl;
+        batch_w[lid] = vload4(0, beams + bl * BSL_BEAM_STRIDE);
+    }}
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (!active) continue;
+    for (int j = 0; j < nb; ++j) {{
+        const int b = batch_b[j];"""
     nan_check = ""
     if debug_nan:
         nan_check = """
@@ -145,7 +164,8 @@ __kernel void bsl_beam_prepass(
     wedge = "" if all_pairs else """\
         /* rays farther than asin(nsin) from the plane through the eye and the beam's axis
            miss its capsule (binning.beam_wedges): most of a thin beam's tile */
-        if (!BSL_ANY(fabs(ax * b_nx + ay * b_ny + az * b_nz) <= b_nsin)) continue;
+        const float4 wv = batch_w[j];
+        if (!BSL_ANY(fabs(ax * wv.x + ay * wv.y + az * wv.z) <= wv.w)) continue;
 """
     runtime = "\n".join(read_runtime(f) for f in iface.runtime_files[1:])
     bw, bh = BLOCKS[lanes]
@@ -155,6 +175,7 @@ __kernel void bsl_beam_prepass(
 #define BSL_BLOCK_W {bw}
 #define BSL_BLOCK_H {bh}
 #define BSL_BEAM_STRIDE {stride}
+#define BSL_BATCH {tile * tile // lanes}
 {read_runtime("prelude.cl")}
 {runtime}
 
@@ -177,7 +198,8 @@ __kernel void bsl_render(
     const int wi = gid % per_tile;
     const int x0 = (tile % tiles_x) * BSL_TILE + (wi % chunks) * BSL_BLOCK_W;
     const int y0 = (tile / tiles_x) * BSL_TILE + (wi / chunks) * BSL_BLOCK_H;
-    if (y0 >= height || x0 >= width) return;
+    /* work-items past the image's edge still fetch beams for their group */
+    const int active = y0 < height && x0 < width;
     /* lane l shades pixel (x0 + l % BSL_BLOCK_W, y0 + l / BSL_BLOCK_W) */
     const vfloat lane_y = floor(BSL_IOTA * (1.0f / BSL_BLOCK_W));
     const vfloat pxv = VF((float)x0) + (BSL_IOTA - lane_y * BSL_BLOCK_W);
@@ -225,6 +247,8 @@ __kernel void bsl_render(
             pending = 0;
         }}
     }}
+    }}
+    if (!active) return;
     tot_r += acc_r; tot_g += acc_g; tot_b += acc_b;
     float lr[BSL_LANES], lg[BSL_LANES], lb[BSL_LANES];
     BSL_VSTORE(tot_r, lr); BSL_VSTORE(tot_g, lg); BSL_VSTORE(tot_b, lb);

@@ -215,10 +215,15 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     kern.set_args(*args)
     ntiles = tiles_x * tiles_y
     per_tile = ks.items_per_tile
-    # one tile per work-group: PoCL then balances tiles over its threads (its own choice,
-    # e.g. 2048, gives 2 work-groups per launch) and builds one binary per kernel, not one
-    # per launch size
-    local = (per_tile,) if per_tile <= ctx.devices[0].max_work_group_size else None
+    # one tile per work-group: the kernel shares each batch of the tile's beams across the
+    # group, PoCL balances tiles over its threads, and one binary serves every launch size
+    limit = min(ctx.devices[0].max_work_group_size, kern.get_work_group_info(
+        cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.devices[0]))
+    if per_tile > limit:
+        raise BeamslError(f"a {options.tile}x{options.tile} tile at {options.lanes} lanes "
+                          f"needs work-groups of {per_tile}; {ctx.devices[0].name} allows "
+                          f"{limit}: use a smaller tile or more lanes", "render")
+    local = (per_tile,)
     # launch in slices so a progress bar can move and no launch runs for minutes
     slice_tiles = max(1, min(ntiles, 256))
     t_r = time.perf_counter()

@@ -69,6 +69,8 @@ def test_lanes_and_optimisation_levels_agree() -> None:
         assert rel_l2(img, ref) <= 1e-5, opts
     with pytest.raises(beamsl.BeamslError, match="unknown optimiser pass 'fusion'"):
         RenderOptions(passes=("fusion",))
+    with pytest.raises(beamsl.BeamslError, match="needs work-groups of 16384"):
+        beamsl.render(PHYSICAL, beams, CAMERA, med, options=RenderOptions(lanes=1, tile=128))
 
 
 def _small(scene: beamsl.Scene, beams: int) -> beamsl.Scene:
