@@ -253,6 +253,8 @@ class CodeGen:
                 out.append(self.call_rt(fn, [V([x], a.vec, a.type), V([y], b.vec, b.type)], vec))
             elif op in ("+", "-", "*"):
                 out.append(f"({x} {op} {y})")
+            elif op == "/" and t != Type.INT and a.vec and not b.vec:
+                out.append(f"bsl_div_vs({x}, {y})")
             else:
                 fn = {("/", False): "bsl_div", ("%", False): "bsl_fmod", ("^", False): "bsl_pow",
                       ("/", True): "bsl_idiv", ("%", True): "bsl_imod"}[(op, t == Type.INT)]

@@ -98,6 +98,13 @@ BSL_MATH_TEMPLATE(vfloat, vint, _v, BSL_BC_V)
 #define bsl_pow_v bsl_pow_s
 #endif
 
+/* Lanes over one per-beam or per-scene divisor: one scalar reciprocal and a multiply per
+ * lane (within 1 ulp of the division); zero and subnormal divisors take bsl_div_v. */
+inline vfloat bsl_div_vs(vfloat a, float b)
+{
+    return fabs(b) < BSL_FLT_MIN ? bsl_div_v(a, VF(b)) : a * (1.0f / b);
+}
+
 /* float -> int truncates and saturates; NaN gives 0 (convert_int_sat promises that, but
  * not every implementation keeps the promise). */
 inline int bsl_ftoi_s(float x) { return isnan(x) ? 0 : convert_int_sat(x); }

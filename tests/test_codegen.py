@@ -26,6 +26,7 @@ from beamsl.optimise import hoist_per_beam
 from beamsl.printer import body_text
 from beamsl.texture import texture_from_array
 from beamsl.types import Type
+from cl_util import run_map
 from shader_util import (GROUP, SLOTS, Samples, batch_samples, batch_source, batch_values,
                          compile_cached, eval_kernel, make_samples, rel_err, run_cl, run_interp,
                          specialisation_for)
@@ -581,6 +582,26 @@ EDGE_EXPRS = [
     "float(abs(int(u)))", "float(int(u) * 2)", "float(int(u) + int(u))", "u > 0.5 ? 1.0 : 0.0",
     "float(bool(u))", "length(color(u, 1, 0))", "luminance(color(u))",
 ]
+
+
+@pytest.mark.parametrize("lanes", [1, 16])
+def test_division_by_a_per_beam_value_keeps_the_defined_edges(lanes: int) -> None:
+    a = np.array([0.0, -0.0, 1.0, -3.5, 1e-30, 3e38, np.inf, -np.inf, np.nan, 7.0, 1e-38,
+                  -2.0, 0.25, 5e-39, 1e20, -1e-20], dtype=np.float32)
+    for b in [0.0, -0.0, 1e-39, -1e-45, 1.17549435e-38, 1e-30, 3.0, -0.1, 1e30, 3e38, np.inf,
+              np.nan]:
+        got = run_map(["math.cl"], "q = bsl_div_vs(a, bdiv); r = bsl_div_v(a, VF(bdiv));",
+                      {"a": a}, ["q", "r"], lanes=lanes, form="v", params="const float bdiv",
+                      param_values=[np.float32(b)])
+        with np.errstate(all="ignore"):
+            want = np.where(np.float32(b) == 0, np.float32(0), a / np.float32(b))
+        same = np.isnan(got["q"]) == np.isnan(want)
+        assert same.all(), (b, got["q"], want)
+        ok = ~np.isnan(want)
+        # within 2 ulp (one subnormal step, 1.4e-45, where the quotient is subnormal)
+        np.testing.assert_allclose(got["q"][ok], want[ok], rtol=2.4e-7, atol=3e-45,
+                                   err_msg=str(b))
+        assert np.array_equal(np.isnan(got["r"]), np.isnan(want)), b
 
 
 def test_defined_edges_at_run_time() -> None:
