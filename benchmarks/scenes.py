@@ -82,8 +82,11 @@ class SpotFog:
     sigma_s: tuple[float, float, float] = (0.3, 0.2, 0.1)
     sigma_a: tuple[float, float, float] = (0.1, 0.05, 0.0)
     g: float = 0.4
-    # radius at 10^4 beams: the best of 0.0125 / 0.025 / 0.05 / 0.1 at 10^3 - 10^5 beams
+    # radius at 10^4 beams (the best of 0.0125 / 0.025 / 0.05 / 0.1) and how it shrinks:
+    # the best radii measured at 320x180 were 0.054, 0.025, 0.008, 0.003 at 10^3 .. 10^6
+    # beams (the Fibonacci directions' spacing falls as count^(-1/2), the noise less fast)
     radius_at_1e4: float = 0.025
+    radius_exponent: float = -0.42
     shader_source: str = "shader physical() { }"
 
     @property
@@ -96,8 +99,8 @@ class SpotFog:
         return PeerMedium.from_beamsl(self.medium, bounds=self.bounds)
 
     def radius(self, count: int, scale: float = 1.0) -> float:
-        """Beam radius for ``count`` beams: shrinks as count^(-1/3)."""
-        return scale * self.radius_at_1e4 * (count / 1e4) ** (-1.0 / 3.0)
+        """Beam radius for ``count`` beams: shrinks as count^radius_exponent."""
+        return scale * self.radius_at_1e4 * (count / 1e4) ** self.radius_exponent
 
     def beams(self, count: int, radius: float, seed: int = 1) -> beamsl.Beams:
         """``count`` beams of the spot light, ending at the fog box."""
