@@ -34,7 +34,9 @@ from .camera import Camera
 from .diagnostics import BeamslError
 
 _CHUNK = 1 << 15          # segments per vectorised step (and per thread)
-_MAX_THREADS = 8
+_MAX_THREADS = 8          # chunks binned at once (threads past the cores only contend)
+_COUNTS = ("culled_behind", "culled_frustum", "culled_depth", "covers_all", "candidate_pairs",
+           "culled_refine", "culled_depth_pairs")
 _MAX_ROWS = 1 << 16       # (segment, tile row) pairs per step: small enough that malloc
                           # reuses its buffers (fresh ones page-fault: 2x slower at 1e5)
 _REL_PAD = 1e-4           # radius padding, relative
@@ -267,7 +269,7 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     ty_b = (1 - 2 * (last + 0.5) / h) * camera.tan_half_fov - pad_y
     def one_chunk(lo: int) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, int]]:
         hi = min(lo + _CHUNK, len(seg))
-        st = dict.fromkeys(stats, 0)
+        st = dict.fromkeys(_COUNTS, 0)
         tiles_out: list[np.ndarray] = []
         items_out: list[np.ndarray] = []
         start = seg.start[lo:hi].astype(np.float64) + shift
@@ -301,8 +303,6 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
             items_out.append((sid + lo).astype(np.int32))
         return tiles_out, items_out, st
 
-    stats = dict(segments=0, culled_behind=0, culled_frustum=0, culled_depth=0,
-                 covers_all=0, candidate_pairs=0, culled_refine=0, culled_depth_pairs=0)
     chunks = range(0, len(seg), _CHUNK)
     workers = min(len(chunks), os.cpu_count() or 1, _MAX_THREADS)
     if workers > 1:  # NumPy releases the GIL in its array loops
@@ -312,10 +312,7 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
         done = [one_chunk(lo) for lo in chunks]
     tiles_out = [t for d in done for t in d[0]]
     items_out = [i for d in done for i in d[1]]
-    for d in done:
-        for k, v in d[2].items():
-            stats[k] += v
-    stats["segments"] = len(seg)
+    stats = {"segments": len(seg), **{k: sum(d[2][k] for d in done) for k in _COUNTS}}
     tile_ids = np.concatenate(tiles_out) if tiles_out else np.zeros(0, np.int64)
     items = np.concatenate(items_out) if items_out else np.zeros(0, np.int32)
     if len(items) > np.iinfo(np.int32).max:

@@ -10,9 +10,9 @@ from .optimise import hoist_per_beam
 from .shader_kinds import ShaderKind
 from .types import Type
 
-# Per-beam values, one beam's together (the work-items of a tile each walk the tile's
-# list, so a beam must cost few cache lines); the wedge test's four come first, in the
-# beam's first 64 bytes, since most (block, beam) pairs read nothing else.
+# Per-beam values, one beam's together (each work-item whose block passes the wedge test
+# loads the rest, so a beam must cost few cache lines); the wedge test's four come first,
+# the float4 a tile's work-group fetches into local memory for all of its blocks.
 BEAM_ROWS = ("nx", "ny", "nz", "nsin", "sx", "sy", "sz", "dx", "dy", "dz", "len", "r", "pr",
              "pg", "pb", "v0", "total", "bx", "by", "bz")
 ACC_BLOCK = 256  # beams summed per partial sum before it joins the pixel total
@@ -97,14 +97,13 @@ def generate(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: in
         tex_params = (",\n    __global const float* restrict texels, __constant int* tex_off,"
                       " __constant int* tex_width, __constant int* tex_wrap")
     stride = -(-next_row // 4) * 4  # whole 16-byte groups
-    loads = "\n".join(f"        const float b_{r} = beams[b * BSL_BEAM_STRIDE + {i}];"
-                      for i, r in enumerate(BEAM_ROWS))
+    beam_loads = [f"const float b_{r} = beams[b * BSL_BEAM_STRIDE + {i}];"
+                  for i, r in enumerate(BEAM_ROWS)]
+    loads = "\n".join("        " + x for x in beam_loads)
     attr_src = "\n".join("        " + x for x in attr_loads + hoisted_loads)
     prepass = ""
     if pre:
-        pre_loads = "\n".join(f"    const float b_{r} = beams[b * BSL_BEAM_STRIDE + {i}];"
-                              for i, r in enumerate(BEAM_ROWS))
-        pre_attrs = "\n".join("    " + x for x in attr_loads)
+        pre_loads = "\n".join("    " + x for x in beam_loads + attr_loads)
         pre_body = "\n".join(pre_lines)
         pre_stores = "\n".join("    " + x for x in hoisted_stores)
         prepass = f"""
@@ -115,9 +114,8 @@ __kernel void bsl_beam_prepass(
 {{
     const int b = get_global_id(0);
     if (b >= nbeams) return;
-{pre_loads}
     const int b_id = beam_ids[b];
-{pre_attrs}
+{pre_loads}
 {pre_body}
 {pre_stores}
 }}
