@@ -1,7 +1,7 @@
 """OpenCL C code generation from the optimised shader body.
 
-The kernel shades ``BSL_LANES`` pixels of one tile row per work-item.  Every value
-is either *uniform* (per scene or per beam: a scalar) or *varying* (per pixel: a
+The kernel shades a block of ``BSL_LANES`` pixels (4x4 at 16 lanes) per work-item.  Every
+value is either *uniform* (per scene or per beam: a scalar) or *varying* (per pixel: a
 ``vfloat``/``vint`` of lanes).  Colours and vectors are split into three components.
 An ``if`` on a varying condition runs both branches under lane masks, like the
 interpreter, and is skipped when no lane takes it.
