@@ -90,12 +90,10 @@ def _optimise(program: A.Program, spec: Specialisation | None,
 
 
 def fuse_defaults(body: A.Block, kind: ShaderKind,
-                  functions: Mapping[str, A.FunctionDecl]) -> bool:
+                  functions: Mapping[str, A.FunctionDecl]) -> None:
     """Apply ``kind.fused_defaults`` to ``body``: where each output of a group is assigned
     its default once, at the top of the body (the checker's lowering), and no other
-    statement names it, the first takes the fused function and the others 1.  True if any
-    group was fused."""
-    fused = False
+    statement names it, the first takes the fused function and the others 1."""
     for names, fn_name in kind.fused_defaults:
         fn = functions.get(fn_name)
         inits: dict[str, A.Assign] = {}
@@ -121,8 +119,6 @@ def fuse_defaults(body: A.Block, kind: ShaderKind,
             st = inits[n]
             st.value = A.Construct(st.target.type, [_one()], type=st.target.type,
                                    rate=Rate.CONSTANT, span=st.value.span)
-        fused = True
-    return fused
 
 
 def _one() -> A.Literal:
@@ -694,14 +690,8 @@ def hoist_per_beam(body: A.Block) -> tuple[list[A.VarDecl], A.Block]:
     only per-beam and per-scene values and other hoisted locals, and call a builtin (so
     that loading the value beats recomputing it). Returns them, in order, and the rest."""
     rates = value_rates(body)
-    assigned: set[int] = set()
-    for n in A.walk(body):
-        if isinstance(n, A.Assign):
-            t = n.target
-            while isinstance(t, (A.Member, A.Index)):
-                t = t.obj
-            if isinstance(t, A.Name) and t.ref is not None:
-                assigned.add(id(t.ref))
+    assigned = {id(sym) for n in A.walk(body) if isinstance(n, A.Assign)
+                and (sym := _root_symbol(n.target)) is not None}
     hoisted: set[int] = set()
     pre: list[A.VarDecl] = []
     rest: list[A.Stmt] = []

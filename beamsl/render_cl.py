@@ -145,6 +145,16 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     t_c = time.perf_counter()
     prg = build_program(ctx, ks.source)
     t_build = time.perf_counter() - t_c
+    kern = cl.Kernel(prg, "bsl_render")
+    # one tile per work-group: the kernel shares each batch of the tile's beams across the
+    # group, PoCL balances tiles over its threads, and one binary serves every launch size
+    per_tile = ks.items_per_tile
+    limit = min(ctx.devices[0].max_work_group_size, kern.get_work_group_info(
+        cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.devices[0]))
+    if per_tile > limit:
+        raise BeamslError(f"a {options.tile}x{options.tile} tile at {options.lanes} lanes "
+                          f"needs work-groups of {per_tile}; {ctx.devices[0].name} allows "
+                          f"{limit}: use a smaller tile or more lanes", "render")
     queue = cl.CommandQueue(ctx)
     seg = beams.segments(camera.position)
     _fill_default_attributes(shader, seg)
@@ -211,18 +221,8 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
         nan_report = np.array([-1, -1], dtype=np.int32)
         nan_buf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=nan_report)
         args.append(nan_buf)
-    kern = cl.Kernel(prg, "bsl_render")
     kern.set_args(*args)
     ntiles = tiles_x * tiles_y
-    per_tile = ks.items_per_tile
-    # one tile per work-group: the kernel shares each batch of the tile's beams across the
-    # group, PoCL balances tiles over its threads, and one binary serves every launch size
-    limit = min(ctx.devices[0].max_work_group_size, kern.get_work_group_info(
-        cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.devices[0]))
-    if per_tile > limit:
-        raise BeamslError(f"a {options.tile}x{options.tile} tile at {options.lanes} lanes "
-                          f"needs work-groups of {per_tile}; {ctx.devices[0].name} allows "
-                          f"{limit}: use a smaller tile or more lanes", "render")
     local = (per_tile,)
     # launch in slices so a progress bar can move and no launch runs for minutes
     slice_tiles = max(1, min(ntiles, 256))

@@ -392,14 +392,19 @@ def _rays(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return pos, dirs, camera_tmax(dirs, pos, cam.look_at, cam.depth)
 
 
+def _radiance_setup(scene: Scene, extinction: bool) -> tuple[Any, ...]:
+    """Camera, beams, medium, camera rays (origin, directions, ends), phase values, sigma_t
+    and a zero image: what both float64 references start from."""
+    b, m = scene.beams, scene.medium
+    pos, dirs, tmax = _rays(scene.camera)
+    sigma_t = m.sigma_t if extinction else np.zeros_like(m.sigma_t)
+    return scene.camera, b, m, pos, dirs, tmax, _phase(m), sigma_t, np.zeros(dirs.shape)
+
+
 def tube_radiance(scene: Scene, extinction: bool = True) -> np.ndarray:
     """The exact (H, W, 3) image of the physical shader's scene as tube volume integrals
     (``extinction=False``: with sigma_t = 0 in the transmittances, sigma_s kept)."""
-    cam, b, m = scene.camera, scene.beams, scene.medium
-    pos, dirs, tmax = _rays(cam)
-    phase = _phase(m)
-    sigma_t = m.sigma_t if extinction else np.zeros_like(m.sigma_t)
-    out = np.zeros(dirs.shape)
+    cam, b, m, pos, dirs, tmax, phase, sigma_t, out = _radiance_setup(scene, extinction)
     for i in range(b.n_straight):
         w = b.start[i] - pos
         d = b.direction[i]
@@ -439,11 +444,7 @@ def sample_radiance(scene: Scene, extinction: bool = True) -> np.ndarray:
     is constant; chord is 0 where Equation 3 applies). ``extinction=False``: sigma_t = 0,
     the geometry alone.
     """
-    cam, b, m = scene.camera, scene.beams, scene.medium
-    pos, dirs, tmax = _rays(cam)
-    phase = _phase(m)
-    sigma_t = m.sigma_t if extinction else np.zeros_like(m.sigma_t)
-    out = np.zeros(dirs.shape)
+    cam, b, m, pos, dirs, tmax, phase, sigma_t, out = _radiance_setup(scene, extinction)
     for i in range(b.n_straight):
         r = float(b.radius[i])
         smp = beam_samples(dirs, tmax, b.start[i] - pos, b.direction[i], float(b.length[i]), r,
