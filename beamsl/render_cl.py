@@ -79,10 +79,13 @@ def get_context(device: str | None = None) -> Any:
 
 def build_options(ctx: Any) -> list[str]:
     """BUILD_OPTIONS, plus BSL_INLINE_BUILTINS on PoCL: its builtin library is not inlined,
-    so the runtime spells the hot builtins inline itself (runtime/prelude.cl)."""
+    so the runtime spells the hot builtins inline itself (runtime/prelude.cl), which needs
+    the device's native vector width."""
     opts = list(BUILD_OPTIONS)
-    if "Portable Computing Language" in ctx.devices[0].platform.name:
-        opts.append("-DBSL_INLINE_BUILTINS")
+    dev = ctx.devices[0]
+    if "Portable Computing Language" in dev.platform.name:
+        opts += ["-DBSL_INLINE_BUILTINS",
+                 f"-DBSL_NATIVE_FLOATS={int(dev.native_vector_width_float)}"]
     return opts
 
 

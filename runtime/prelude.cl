@@ -141,9 +141,19 @@ typedef uint16 vuint;
 #define BSL_ANY(m) (__builtin_reduce_or(m) < 0)
 #define BSL_ALL(m) (__builtin_reduce_and(m) < 0)
 #endif
+/* The intrinsic takes its vector in registers only where the device's native vectors are
+ * at least that wide (BSL_NATIVE_FLOATS, set by the host): a wider one is passed through
+ * memory by the C calling convention, which LLVM rejects for an intrinsic.  So 16 lanes
+ * on an 8-wide (AVX2) device take two 8-wide halves, and narrower devices the builtin. */
+#ifndef BSL_NATIVE_FLOATS
+#define BSL_NATIVE_FLOATS 4
+#endif
+float bsl_llvm_ssqrt(float) __asm("llvm.sqrt.f32");
+#define BSL_SSQRT(x) bsl_llvm_ssqrt(x)
 #if BSL_LANES == 1
-vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.f32");
-#elif BSL_LANES == 4
+#define BSL_VSQRT(x) bsl_llvm_ssqrt(x)
+#elif BSL_LANES <= BSL_NATIVE_FLOATS
+#if BSL_LANES == 4
 vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v4f32");
 #elif BSL_LANES == 8
 vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v8f32");
@@ -151,13 +161,17 @@ vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v8f32");
 vfloat bsl_llvm_vsqrt(vfloat) __asm("llvm.sqrt.v16f32");
 #endif
 #define BSL_VSQRT(x) bsl_llvm_vsqrt(x)
-#define BSL_VRSQRT(x) (1.0f / bsl_llvm_vsqrt(x))
-#if BSL_LANES == 1
-#define BSL_SSQRT(x) bsl_llvm_vsqrt(x)
+#elif BSL_LANES == 16 && BSL_NATIVE_FLOATS >= 8
+float8 bsl_llvm_vsqrt8(float8) __asm("llvm.sqrt.v8f32");
+inline __attribute__((always_inline)) vfloat bsl_vsqrt_halves(vfloat x)
+{
+    return (vfloat)(bsl_llvm_vsqrt8(x.lo), bsl_llvm_vsqrt8(x.hi));
+}
+#define BSL_VSQRT(x) bsl_vsqrt_halves(x)
 #else
-float bsl_llvm_ssqrt(float) __asm("llvm.sqrt.f32");
-#define BSL_SSQRT(x) bsl_llvm_ssqrt(x)
+#define BSL_VSQRT(x) sqrt(x)
 #endif
+#define BSL_VRSQRT(x) (1.0f / BSL_VSQRT(x))
 #define BSL_FORCE_INLINE inline __attribute__((always_inline))
 #define BSL_POLY_EXP 1
 #else
