@@ -148,6 +148,9 @@ typedef uint16 vuint;
 #ifndef BSL_NATIVE_FLOATS
 #define BSL_NATIVE_FLOATS 4
 #endif
+#if BSL_LANES > BSL_NATIVE_FLOATS
+#pragma clang diagnostic ignored "-Wpsabi"  /* every vfloat function is inlined */
+#endif
 float bsl_llvm_ssqrt(float) __asm("llvm.sqrt.f32");
 #define BSL_SSQRT(x) bsl_llvm_ssqrt(x)
 #if BSL_LANES == 1
