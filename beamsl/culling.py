@@ -13,8 +13,10 @@ on it is monotonic along the axis, so it is reached at an end of the segment, wi
 asin(r / distance)); and for the Epanechnikov tube, whose density peaks at 3/(2 pi r^2),
 also at most 3 sqrt(L^2 + 4 r^2) / (2 pi r^2), the longest chord times that peak.  The
 box tube's density has no maximum at its wall, so only the first bound holds for it.
-Culling the segments with max(B) < tolerance changes any pixel by at most the sum of the
-culled B's that reach it; the render reports that sum over all culled segments.  A
+Culling changes any pixel by at most the sum of the culled B's that reach it, so the least
+contributing segments are culled while the sum of their B's stays within the tolerance:
+no pixel changes by more than the tolerance (a per-segment threshold would not say that,
+and a loose one culls every beam).  The render reports the sum.  A
 shader that defines any output has no such bound, so nothing is culled for it.
 """
 from __future__ import annotations
@@ -68,7 +70,10 @@ def contribution_bounds(seg: Any, medium: Medium, kernel: str) -> np.ndarray:
 
 
 def cull(seg: Any, medium: Medium, kernel: str, tolerance: float) -> tuple[np.ndarray, float]:
-    """Indices of the segments to keep, and the bound on the error the others add."""
+    """Indices (ascending) of the segments to keep, and the bound (<= ``tolerance``) on
+    the error the culled ones add to any pixel."""
     b = contribution_bounds(seg, medium, kernel).max(axis=1)
-    drop = b < tolerance
-    return np.flatnonzero(~drop), float(b[drop].sum())
+    order = np.argsort(b, kind="stable")  # NaN and inf bounds sort last: always kept
+    total = np.cumsum(b[order])
+    n = int(np.searchsorted(total, tolerance, side="right"))
+    return np.sort(order[n:]), float(total[n - 1]) if n else 0.0

@@ -141,6 +141,10 @@ def test_contribution_culling_stays_within_its_reported_bound() -> None:
     print(f"culled {st['culled']} of {full.stats['segments']} segments; max pixel "
           f"change {diff:.3g} <= bound {st['cull_error_bound']:.3g}")
     assert diff <= st["cull_error_bound"] * (1 + 1e-5) + 1e-7
+    assert st["cull_error_bound"] <= 3e-5
+    loose = beamsl.render(PHYSICAL, beams, cam, med, options=RenderOptions(cull_tolerance=1e-2))
+    assert loose.stats["cull_error_bound"] <= 1e-2 and loose.image.max() > 0.5 * full.image.max()
+    assert float(np.abs(full.image.astype(float) - loose.image).max()) <= 1e-2 * (1 + 1e-5)
     art = beamsl.compile("shader a() { fe = 1; }")
     assert beamsl.render(art, beams, cam, med,
                          options=RenderOptions(cull_tolerance=1.0)).stats["culled"] == 0
