@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -19,9 +21,32 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="add DIR to the #include search path")
     p.add_argument("-D", dest="defines", action="append", default=[], metavar="NAME[=VAL]",
                    help="define a preprocessor macro")
-    p.add_argument("-W", dest="warnings", action="append", default=[], metavar="CODE",
-                   help="silence warning CODE (e.g. -W W001); -Wall silences all")
+    p.add_argument("-W", dest="warnings", action="append", default=[], metavar="OPT",
+                   help="as gcc: -Wall reports every warning (the default), -Wno-CODE "
+                        "silences warning CODE (e.g. -Wno-W001)")
+    p.add_argument("-w", dest="no_warnings", action="store_true", help="silence all warnings")
     p.add_argument("-Werror", dest="werror", action="store_true", help="treat warnings as errors")
+
+
+def _silenced(args: argparse.Namespace) -> list[str]:
+    """The warning codes that -w / -Wno-CODE silence (gcc's meaning of the -W flags)."""
+    if args.no_warnings:
+        return ["ALL"]
+    out = []
+    for opt in args.warnings:
+        low = opt.lower()
+        if low == "all":
+            continue
+        if low.startswith("no-") and len(opt) > 3:
+            out.append(opt[3:].upper())
+        else:
+            raise UsageError(f"unknown warning option '-W{opt}' (use -Wall, -Wno-CODE, -w "
+                             f"or -Werror)")
+    return out
+
+
+class UsageError(Exception):
+    """Bad command-line usage: exit status 2, as argparse's own errors."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -58,18 +83,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--shader", metavar="FILE.bsl", help="use this shader instead of the scene's")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a shader parameter (repeatable)")
-    p.add_argument("--size", metavar="WxH", help="override the resolution")
+    p.add_argument("--size", metavar="WxH", type=_size, help="override the resolution")
     p.add_argument("--backend", default="opencl", choices=["opencl", "interp"])
     p.add_argument("--device", metavar="P[:D]|NAME",
                    help="OpenCL device (default: $BEAMSL_DEVICE or the first)")
     p.add_argument("--lanes", type=int, choices=[1, 4, 8, 16])
-    p.add_argument("--time", type=float, help="scene time in seconds (the 'time' global)")
-    p.add_argument("--frame", type=float, help="frame number (the 'frame' global)")
+    p.add_argument("--time", type=_finite, help="scene time in seconds (the 'time' global)")
+    p.add_argument("--frame", type=_finite, help="frame number (the 'frame' global)")
     p.add_argument("--no-binning", action="store_true", help="no screen-space culling: test every beam at every pixel")
     p.add_argument("-O0", dest="opt0", action="store_true", help="no specialisation")
-    p.add_argument("--cull", type=float, metavar="TOL",
-                   help="skip beams that cannot add more than TOL to any pixel (physical "
-                        "shaders); the error bound is printed")
+    p.add_argument("--cull", type=_tolerance, metavar="TOL",
+                   help="skip the least contributing beams while together they provably "
+                        "add at most TOL to any pixel (physically-based shaders only); "
+                        "the count and the bound are printed")
     p.add_argument("--half", dest="dtype", action="store_const", const="half", default="half",
                    help="EXR pixels as half floats (default)")
     p.add_argument("--float", dest="dtype", action="store_const", const="float",
@@ -79,6 +105,33 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     _common(p)
     return ap
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"needs WxH, got '{text}'") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"needs positive integers, got '{text}'")
+    return w, h
+
+
+def _finite(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"needs a number, got '{text}'") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"needs a finite number, got '{text}'")
+    return v
+
+
+def _tolerance(text: str) -> float:
+    v = _finite(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"needs a number >= 0, got '{text}'")
+    return v
 
 
 def _defines(items: Sequence[str]) -> dict[str, str]:
@@ -107,7 +160,7 @@ def _params(items: Sequence[str]) -> dict[str, Any]:
 def _compile(args: argparse.Namespace, path: str):
     from .compiler import compile as bsl_compile
     return bsl_compile(Path(path), defines=_defines(args.defines), include=args.include,
-                       disabled_warnings=[w.upper() for w in args.warnings],
+                       disabled_warnings=_silenced(args),
                        werror=args.werror)
 
 
@@ -208,14 +261,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.defines:
         ov["defines"] = _defines(args.defines)
     if args.size:
-        try:
-            w, h = (int(x) for x in args.size.lower().split("x"))
-            if w < 1 or h < 1:
-                raise ValueError
-        except ValueError:
-            raise BeamslError(f"--size needs WxH with positive integers, got '{args.size}'") \
-                from None
-        ov["size"] = (w, h)
+        ov["size"] = args.size
     for k, v in (("lanes", args.lanes), ("cull_tolerance", args.cull), ("time", args.time),
                  ("frame", args.frame)):
         if v is not None:
@@ -230,6 +276,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     if not output:
         raise BeamslError("no output image: give -o OUT.exr or 'output' in the scene",
                           args.scene)
+    _check_output(output)
+    if args.cull is not None and scene.shader.decl.outputs_written and not args.quiet:
+        print(f"{args.scene}: warning: --cull has no effect: shader '{scene.shader.name}' "
+              f"defines {', '.join(sorted(scene.shader.decl.outputs_written))}, so no bound "
+              f"on a beam's contribution is known", file=sys.stderr)
     t0 = time.perf_counter()
     res = scene.render(args.backend, progress=not args.quiet, debug_nan=args.debugnan,
                        device=args.device)
@@ -244,13 +295,25 @@ def cmd_render(args: argparse.Namespace) -> int:
             "beams": len(scene.beams), "segments": res.stats.get("segments", 0),
             "render_time_s": round(time.perf_counter() - t0, 4), "backend": args.backend}
     write_image(output, img, meta, dtype=args.dtype)
-    if not args.quiet and res.stats.get("culled"):
-        print(f"culled {res.stats['culled']} segments; added error <= "
-              f"{res.stats['cull_error_bound']:.3g} per pixel", file=sys.stderr)
+    if not args.quiet and args.cull is not None and not scene.shader.decl.outputs_written:
+        print(f"culled {res.stats.get('culled', 0)} of {res.stats.get('segments', 0)} "
+              f"segments; added error <= {res.stats.get('cull_error_bound', 0.0):.3g} per "
+              f"pixel (tolerance {args.cull:g})", file=sys.stderr)
     if not args.quiet:
         print(f"wrote {output} ({img.shape[1]}x{img.shape[0]}, {len(scene.beams)} beams, "
               f"{time.perf_counter() - t0:.2f}s)", file=sys.stderr)
     return 0
+
+
+def _check_output(output: str) -> None:
+    """Refuse an output the render could not write, before spending the render on it."""
+    from .image_io import image_format
+    image_format(output)
+    folder = Path(output).parent
+    if not folder.is_dir():
+        raise BeamslError(f"output folder '{folder}' does not exist", output)
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise BeamslError(f"output folder '{folder}' is not writable", output)
 
 
 def _explain_nan(scene: Any, res: Any, args: argparse.Namespace) -> str:
@@ -284,6 +347,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         ap.print_help(sys.stderr)
         return 2
+    try:
+        if hasattr(args, "warnings"):
+            _silenced(args)
+    except UsageError as exc:
+        ap.error(str(exc))
     handler = {"check": cmd_check, "info": cmd_info, "compile": cmd_compile,
                "render": cmd_render}[args.command]
     try:

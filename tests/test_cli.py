@@ -81,7 +81,8 @@ def test_failed_render_keeps_existing_output(scene_dir: Path) -> None:
     out = scene_dir / "keep.exr"
     out.write_bytes(b"precious")
     r = run(["render", str(scene_dir / "scene.json"), "-o", str(out), "--size", "0x5"])
-    assert r.returncode == 1 and out.read_bytes() == b"precious"
+    assert r.returncode == 2 and out.read_bytes() == b"precious"  # bad usage, as argparse
+    assert "--size: needs positive integers, got '0x5'" in r.stderr
     assert not [p for p in scene_dir.iterdir() if p.name.startswith(".keep")]
 
 
@@ -141,3 +142,38 @@ def test_python_api_gives_the_opencl_source() -> None:
     sh = beamsl.compile("shader s(float k = 2 [[ interactive ]], float j = 3) { fb = k * j; }")
     src = sh.opencl_source({"j": 5.0})
     assert "p_k" in src and "p_j" not in src and "5.0f" in src
+
+
+def test_outputs_are_checked_before_the_render(scene_dir: Path, capsys) -> None:
+    scene = str(scene_dir / "scene.json")
+    for out, said in ((scene_dir / "x.bmp", "unknown image extension '.bmp'"),
+                      (scene_dir / "missing" / "x.exr", "does not exist")):
+        assert main(["render", scene, "-o", str(out)]) == 1
+        err = capsys.readouterr().err
+        assert said in err and f"{out}: error:" in err and "rendering" not in err
+
+
+def test_cull_reports_its_bound_and_says_when_it_cannot_apply(scene_dir: Path, capsys) -> None:
+    scene, out = str(scene_dir / "scene.json"), str(scene_dir / "c.exr")
+    assert main(["render", scene, "-o", out, "--cull", "1e-4"]) == 0
+    err = capsys.readouterr().err
+    assert "culled " in err and "(tolerance 0.0001)" in err
+    bound = float(err.split("added error <= ")[1].split()[0])
+    assert 0 <= bound <= 1e-4
+    art = scene_dir / "art.bsl"
+    art.write_text("shader art() { fe = 1; }\n")
+    assert main(["render", scene, "-o", out, "--cull", "1e-4", "--shader", str(art)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: --cull has no effect: shader 'art' defines fe" in err
+
+
+@pytest.mark.parametrize("flags, said", [(["--size", "0x90"], "--size: needs positive"),
+                                         (["--size", "12"], "--size: needs WxH"),
+                                         (["--cull", "nan"], "--cull: needs a finite"),
+                                         (["--cull", "-1"], "--cull: needs a number >= 0"),
+                                         (["--time", "inf"], "--time: needs a finite"),
+                                         (["-Wfoo"], "unknown warning option '-Wfoo'")])
+def test_bad_usage_exits_2(scene_dir: Path, capsys, flags: list[str], said: str) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["render", str(scene_dir / "scene.json"), "-o", str(scene_dir / "x.exr"), *flags])
+    assert exc.value.code == 2 and said in capsys.readouterr().err

@@ -89,5 +89,10 @@ def test_json_warnings_and_clean_files() -> None:
     assert status == 0
     assert sorted(d["code"] for d in json.loads(out)) == ["W001", "W002", "W004", "W007"]
     assert {d["severity"] for d in json.loads(out)} == {"warning"}
-    status, out, _ = run_check(HERE / "warnings", ["--json", "-Wall"])
+    status, out, _ = run_check(HERE / "warnings", ["--json", "-Wall"])  # gcc: every warning
+    assert status == 0 and sorted(d["code"] for d in json.loads(out)) == ["W001", "W002",
+                                                                          "W004", "W007"]
+    status, out, _ = run_check(HERE / "warnings", ["--json", "-Wno-W002", "-Wno-w007"])
+    assert status == 0 and sorted(d["code"] for d in json.loads(out)) == ["W001", "W004"]
+    status, out, _ = run_check(HERE / "warnings", ["--json", "-w"])
     assert status == 0 and json.loads(out) == []
