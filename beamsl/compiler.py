@@ -11,8 +11,9 @@ import numpy as np
 
 from . import ast as A
 from .check import CheckResult, check
-from .diagnostics import CompileError, Diagnostic, DiagnosticSink, SourceCache
+from .diagnostics import BeamslError, CompileError, Diagnostic, DiagnosticSink, SourceCache
 from .fold import FoldError, fold
+from .inputs import MAX_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited
 from .kernel import KernelSource, generate
 from .optimise import PASSES, Specialisation, optimise
 from .paths import STDLIB_DIR
@@ -157,24 +158,31 @@ def _plain(v: Any) -> Any:
 def compile(source: str | Path, *, filename: str | None = None,
             defines: Mapping[str, str] | None = None,
             include: Sequence[str | Path] = (), disabled_warnings: Sequence[str] = (),
-            werror: bool = False) -> Shader:
+            werror: bool = False, access: FileAccess = UNCONFINED) -> Shader:
     """Parse and check a shader given as source text or as a path to a ``.bsl`` file.
 
+    ``access`` (beamsl.inputs) says which files may be read: in confined mode the shader
+    file, the ``include`` folders and every ``#include`` must lie under its folders.
     Raises ``CompileError`` (with structured ``.diagnostics``) when it has errors.
     """
     from .parse import parse_source
+    from .preprocess import decode_source, show
 
     sink = DiagnosticSink(disabled_warnings, werror)
     sources = SourceCache()
+    for d in include:
+        if access.allowed(d) is None:
+            raise CompileError([Diagnostic(
+                "error", "E044", f"include folder {show(str(d), 160)} is outside the folders "
+                "that confined mode allows", _file_span(str(d)))])
     if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
                                     and source.endswith(".bsl")):
         path = Path(source)
-        from .preprocess import decode_source
         try:
-            data = path.read_bytes()
-        except OSError as exc:
-            raise CompileError([Diagnostic("error", "E043", f"cannot read shader: "
-                                           f"{exc.strerror or exc}", _file_span(str(path)))])
+            data = read_limited(access.check(path, "shader"), MAX_SOURCE_BYTES, "shader")
+        except BeamslError as exc:
+            raise CompileError([Diagnostic("error", "E043" if access.allowed(path) else "E044",
+                                           exc.message, _file_span(str(path)))]) from None
         decoded = decode_source(data, filename or str(path), sink)
         if decoded is None:
             raise CompileError(sink.sorted(), sources)
@@ -187,7 +195,7 @@ def compile(source: str | Path, *, filename: str | None = None,
     kind = SHADER_KINDS["shader"]
     program = parse_source(text, name, sink, include_dirs=[Path(p) for p in include],
                            defines=defines, stdlib_dir=STDLIB_DIR, sources=sources,
-                           prelude=kind.prelude)
+                           prelude=kind.prelude, access=access)
     result = None
     if program is not None and not sink.has_errors:
         result = check(program, sink)
@@ -195,11 +203,12 @@ def compile(source: str | Path, *, filename: str | None = None,
         if not sink.has_errors:
             sink.error("E118", "no shader found", _file_span(name))
         raise CompileError(sink.sorted(), sources)
-    digest = hashlib.sha256(text.encode() + repr(sorted((defines or {}).items())).encode())
+    digest = hashlib.sha256(text.encode() + repr(sorted((defines or {}).items()))
+                            .encode("utf-8", "backslashreplace"))
     for f in program.files:
         try:
-            digest.update(Path(f).read_bytes())
-        except OSError:
+            digest.update(read_limited(f, MAX_SOURCE_BYTES, "source"))
+        except BeamslError:
             pass
     return Shader(program, result, sources, sink.sorted(), digest.hexdigest())
 

@@ -15,12 +15,13 @@ from typing import Any, Mapping, Sequence
 
 from . import ast
 from .ast_builder import reporting_to
-from .diagnostics import DiagnosticSink, SourceCache, Span
+from .diagnostics import BeamslError, DiagnosticSink, SourceCache, Span
+from .inputs import MAX_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited
 from .lalr_tables import grammar
 from .lexer import lex, tok_span
 from .nesting_limit import MAX_NESTING, limit_nesting
 from .parse_recovery import RecoveringParser
-from .preprocess import PREPROCESSOR_CODES, decode_source, preprocess
+from .preprocess import PREPROCESSOR_CODES, check_text, decode_source, preprocess, show
 
 __all__ = ["ERROR_CODES", "MAX_NESTING", "grammar", "lex", "parse_file", "parse_source"]
 
@@ -52,12 +53,16 @@ ERROR_CODES: dict[str, str] = {
 def parse_source(text: str, filename: str, sink: DiagnosticSink, *,
                  include_dirs: Sequence[Path] = (), defines: Mapping[str, str] | None = None,
                  stdlib_dir: Path | None = None, sources: SourceCache | None = None,
-                 prelude: Sequence[str] = ()) -> ast.Program | None:
+                 prelude: Sequence[str] = (), access: FileAccess = UNCONFINED
+                 ) -> ast.Program | None:
     """Preprocess and parse beamsl source ``text`` (the contents of ``filename``).
 
-    ``prelude`` names stdlib files read before the text.  Errors go to ``sink`` (codes
-    E001-E099); the result holds whatever parsed, or is None when nothing usable did.
+    ``prelude`` names stdlib files read before the text; ``access`` confines #include.
+    Errors go to ``sink`` (codes E001-E099); the result holds whatever parsed, or is None
+    when nothing usable did (text with a lone surrogate is refused before anything else).
     """
+    if not check_text(text, filename, sink):
+        return None
     if sys.getrecursionlimit() < 4000:
         sys.setrecursionlimit(4000)  # later passes recurse over up to MAX_NESTING levels
     errors_before = sink.error_count
@@ -65,7 +70,7 @@ def parse_source(text: str, filename: str, sink: DiagnosticSink, *,
     gc.disable()  # the parse allocates many acyclic objects; collections would only cost time
     try:
         pp = preprocess(text, filename, sink, include_dirs=include_dirs, defines=defines,
-                        stdlib_dir=stdlib_dir, sources=sources, prelude=prelude)
+                        stdlib_dir=stdlib_dir, sources=sources, prelude=prelude, access=access)
         lexed = lex(pp)
         reported = False
         if lexed.too_deep is not None:
@@ -89,12 +94,13 @@ def parse_source(text: str, filename: str, sink: DiagnosticSink, *,
 
 
 def parse_file(path: Path, sink: DiagnosticSink, **options: Any) -> ast.Program | None:
-    """Read ``path`` (UTF-8) and parse it like :func:`parse_source`."""
+    """Read ``path`` (UTF-8, at most MAX_SOURCE_BYTES) and parse it like
+    :func:`parse_source`."""
     name = str(path)
     try:
-        data = Path(path).read_bytes()
-    except OSError as e:
-        sink.error("E043", f"cannot read {name}: {e.strerror or e}", None)
+        data = read_limited(path, MAX_SOURCE_BYTES, f"shader {show(name, 160)}")
+    except BeamslError as e:
+        sink.error("E043", e.message, Span(name, 0, 0, 0, 0))
         return None
     text = decode_source(data, name, sink)
     if text is None:

@@ -7,15 +7,18 @@ copied text maps column for column, text produced by a macro maps to the macro's
 from __future__ import annotations
 
 import bisect
+import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, NamedTuple, Sequence
 
-from .diagnostics import DiagnosticSink, Note, SourceCache, Span
+from .diagnostics import BeamslError, DiagnosticSink, Note, SourceCache, Span
+from .inputs import MAX_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited
 
 PREPROCESSOR_CODES: dict[str, str] = {
-    "E001": "a source file is not valid UTF-8",
+    "E001": "a source is not text: invalid UTF-8, a NUL byte, or a lone surrogate",
     "E002": "unterminated /* comment",
     "E030": "#include file not found",
     "E031": "#include cycle",
@@ -30,7 +33,9 @@ PREPROCESSOR_CODES: dict[str, str] = {
     "E040": "unterminated #if/#ifdef/#ifndef",
     "E041": "bad #if expression",
     "E042": "a shader kind's prelude file is missing",
-    "E043": "a source file cannot be read",
+    "E043": "a source file cannot be read (missing, not a regular file, or too large)",
+    "E044": "an #include refused in confined mode: an absolute path, or outside the allowed "
+            "folders",
 }
 
 MAX_INCLUDE_DEPTH = 64
@@ -113,18 +118,52 @@ def segment_origin(segs: tuple[Segment, ...], out_col: int) -> tuple[str, int, i
 
 def decode_source(data: bytes, name: str, sink: DiagnosticSink,
                   where: Span | None = None) -> str | None:
-    """The text of a source file, or None (after an E001 error) when it is not UTF-8."""
+    """The text of a source file, or None (after an E001 error) when it is not UTF-8 or
+    holds a NUL byte (a binary file, never a shader: refusing it keeps its lines out of
+    later messages)."""
+    bad, what = data.find(b"\0"), "a NUL byte"
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
-        line = data.count(b"\n", 0, e.start) + 1
-        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
-        sink.error("E001", f"{name} is not valid UTF-8: byte 0x{data[e.start]:02x} at offset "
-                           f"{e.start} (line {line}, column {col})",
+        if bad < 0 or e.start < bad:
+            bad, what = e.start, f"byte 0x{data[e.start]:02x}"
+        text = ""
+    if bad >= 0:
+        line = data.count(b"\n", 0, bad) + 1
+        col = bad - (data.rfind(b"\n", 0, bad) + 1) + 1
+        reason = "not valid UTF-8" if what.startswith("byte") else "not a text file"
+        sink.error("E001", f"{name} is {reason}: {what} at offset {bad} (line {line}, "
+                           f"column {col})",
                    Span(name, line, col, line, col + 1),
                    [Note("included from here", where)] if where is not None else None)
         return None
     return text[1:] if text.startswith("\ufeff") else text
+
+
+def _encodable(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def check_text(text: str, name: str, sink: DiagnosticSink) -> bool:
+    """Whether source ``text`` given as a Python str can be encoded (E001 at the first lone
+    surrogate, in the line:col terms of the preprocessor's lines, when not)."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as e:
+        before = text[:e.start].splitlines(keepends=True)
+        if not before or before[-1].splitlines()[0] != before[-1]:
+            line, col = len(before) + 1, 1
+        else:
+            line, col = len(before), len(before[-1]) + 1
+        sink.error("E001", f"{name} cannot be encoded as UTF-8: lone surrogate "
+                           f"U+{ord(text[e.start]):04X} at character {e.start} (line {line}, "
+                           f"column {col})", Span(name, line, col, line, col + 1))
+        return False
+    return True
 
 
 @dataclass
@@ -268,7 +307,7 @@ class Preprocessor:
 
     def __init__(self, sink: DiagnosticSink, *, include_dirs: Sequence[Path] = (),
                  defines: Mapping[str, str] | None = None, stdlib_dir: Path | None = None,
-                 sources: SourceCache | None = None) -> None:
+                 sources: SourceCache | None = None, access: FileAccess = UNCONFINED) -> None:
         if stdlib_dir is None:
             from .paths import STDLIB_DIR
             stdlib_dir = STDLIB_DIR
@@ -276,6 +315,7 @@ class Preprocessor:
         self.include_dirs = [Path(d) for d in include_dirs]
         self.stdlib_dir = Path(stdlib_dir)
         self.sources = sources
+        self.access = access
         self.macros: dict[str, _Macro] = {}
         self.once: set[str] = set()
         self.cache: dict[str, _File] = {}
@@ -304,7 +344,7 @@ class Preprocessor:
         self.main_key = main.key
         self.cut_short = main.ends_in_comment
         for name in prelude:
-            found = self._search(name, [self.stdlib_dir, *self.include_dirs])
+            found, _ = self._search(name, [self.stdlib_dir, *self.include_dirs])
             if found is None:
                 self.sink.error("E042", f"the shader kind's prelude file '{name}' is not in the "
                                         f"stdlib folder {self.stdlib_dir}", None)
@@ -346,15 +386,25 @@ class Preprocessor:
                 out.append(d)
         return out
 
-    def _search(self, name: str, dirs: Sequence[Path]) -> Path | None:
+    def _search(self, name: str, dirs: Sequence[Path]) -> tuple[Path | None, bool]:
+        """The first ``name`` in ``dirs`` that exists and is no folder (a FIFO or device is
+        found, to be refused when read), and whether a candidate was passed over for lying
+        outside the confined folders.  Confined, the path found is the resolved one, so a
+        symbolic link changed after the check cannot redirect the read."""
+        outside = False
         for d in dirs:
-            p = d / name
+            p: Path | None = d / name
+            if self.access.confined:
+                p = self.access.allowed(p)
+                if p is None:
+                    outside = True
+                    continue
             try:
-                if p.is_file():
-                    return p
-            except OSError:
+                if not stat.S_ISDIR(os.stat(p).st_mode):
+                    return p, outside
+            except (OSError, ValueError):
                 continue
-        return None
+        return None, outside
 
     def _include(self, path: Path, where: Span | None) -> None:
         key = _file_key(str(path))
@@ -376,9 +426,9 @@ class Preprocessor:
             return
         if f is None:
             try:
-                data = path.read_bytes()
-            except OSError as e:
-                self.sink.error("E043", f"cannot read {path}: {e.strerror or e}", where)
+                data = read_limited(path, MAX_SOURCE_BYTES, f"include file {show(str(path), 160)}")
+            except BeamslError as e:
+                self.sink.error("E043", e.message, where)
                 return
             text = decode_source(data, str(path), self.sink, where)
             if text is None:
@@ -500,7 +550,11 @@ class Preprocessor:
     def _command_line_define(self, key: str, value: str) -> None:
         m = _DEFINE.match(key)
         if m is None or m.group(4).strip():
-            self.sink.error("E036", f"-D {key}: not a valid macro name", None)
+            self.sink.error("E036", f"-D {show(key, 60)}: not a valid macro name", None)
+            return
+        if not _encodable(str(value)):
+            self.sink.error("E036", f"-D {key}: the value holds a lone surrogate "
+                                    f"({show(str(value), 60)}), which is not text", None)
             return
         params = self._parse_params(m.group(3), None) if m.group(2) else None
         if m.group(2) and params is None:
@@ -631,9 +685,17 @@ class Preprocessor:
         fname = m.group(1) if quoted else m.group(2)
         at = text.find(fname, text.find("include") + 7)
         where = Span(f.name, span.line, at, span.line, at + len(fname) + 2) if at > 0 else span
+        if self.access.confined and Path(fname).is_absolute():
+            self.sink.error("E044", f"#include {show(fname, 160)}: absolute paths are refused in "
+                                    "confined mode", where)
+            return
         dirs = self._unique_dirs(([Path(f.name).parent] if quoted else []) + self.include_dirs
                                  + [self.stdlib_dir])
-        found = self._search(fname, dirs)
+        found, outside = self._search(fname, dirs)
+        if found is None and outside:
+            self.sink.error("E044", f"#include {show(fname, 160)}: the file would lie outside the "
+                                    "folders that confined mode allows", where)
+            return
         if found is None:
             stdlib = self._dir_key(self.stdlib_dir)
             shown = ["<stdlib>" if self._dir_key(d) == stdlib else str(d) for d in dirs]
@@ -822,13 +884,14 @@ class _IfParser:
 def preprocess(text: str, filename: str, sink: DiagnosticSink, *,
                include_dirs: Sequence[Path] = (), defines: Mapping[str, str] | None = None,
                stdlib_dir: Path | None = None, sources: SourceCache | None = None,
-               prelude: Sequence[str] = ()) -> Preprocessed:
+               prelude: Sequence[str] = (), access: FileAccess = UNCONFINED) -> Preprocessed:
     """Preprocess ``text`` (the contents of ``filename``) after the ``prelude`` stdlib files.
 
     ``#include "f"`` searches the including file's folder, then ``include_dirs``, then
     ``stdlib_dir`` (default: the package's stdlib); ``#include <f>`` skips the first.
-    Errors go to ``sink``; what could be processed is always returned.
+    ``access`` confines which files may be included (see beamsl.inputs).  Errors go to
+    ``sink``; what could be processed is always returned.
     """
     pp = Preprocessor(sink, include_dirs=include_dirs, defines=defines, stdlib_dir=stdlib_dir,
-                      sources=sources)
+                      sources=sources, access=access)
     return pp.run(text, filename, prelude)

@@ -669,6 +669,8 @@ def test_decoding_random_bytes(data: bytes):
     try:
         expected = data.decode("utf-8")
     except UnicodeDecodeError:
+        expected = None
+    if expected is None or "\0" in expected:  # not text: refused, naming where
         assert text is None and codes(sink) == ["E001"]
         assert "offset" in sink.items[0].message
     else:
