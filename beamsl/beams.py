@@ -14,6 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .diagnostics import BeamslError
+from .inputs import MAX_BEAM_FILE_BYTES, check_npz, open_limited
 
 FORMAT = "beamsl-beams-1"
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -471,22 +472,30 @@ _CURVED = ("curve_vertices", "curve_offsets", "curve_radius", "curve_power", "cu
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
     where = str(path)
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except OSError as err:
-        reason = err.strerror or str(err)
-        raise BeamslError(f"cannot read beam file: {reason}", where) from None
-    except (ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise BeamslError(f"not a beamsl beam file (.npz): {err}", where) from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise BeamslError("not a beamsl beam file: expected an .npz archive of arrays", where)
-    data: dict[str, np.ndarray] = {}
-    with archive:
-        for key in archive.files:
-            try:
-                data[key] = archive[key]
-            except Exception as err:  # a damaged member: zlib, zip CRC, header or pickle errors
-                raise BeamslError(f"key '{key}' cannot be read: {err}", where) from None
+    with open_limited(path, MAX_BEAM_FILE_BYTES, "beam file") as f:
+        # only a zip reaches np.load: a bare .npy would be allocated from its header unchecked
+        if f.read(4) not in (b"PK\x03\x04", b"PK\x05\x06"):
+            raise BeamslError("not a beamsl beam file: expected an .npz archive of arrays",
+                              where)
+        f.seek(0)
+        try:
+            archive = np.load(f, allow_pickle=False)
+        except OSError as err:
+            reason = err.strerror or str(err)
+            raise BeamslError(f"cannot read beam file: {reason}", where) from None
+        except (ValueError, EOFError, zipfile.BadZipFile) as err:
+            raise BeamslError(f"not a beamsl beam file (.npz): {err}", where) from None
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise BeamslError("not a beamsl beam file: expected an .npz archive of arrays",
+                              where)
+        data: dict[str, np.ndarray] = {}
+        with archive:
+            check_npz(archive, where)  # before any array is allocated
+            for key in archive.files:
+                try:
+                    data[key] = archive[key]
+                except Exception as err:  # a damaged member: zlib, zip CRC or header errors
+                    raise BeamslError(f"key '{key}' cannot be read: {err}", where) from None
     return data
 
 

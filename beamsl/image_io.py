@@ -18,6 +18,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from .diagnostics import BeamslError
+from .inputs import MAX_IMAGE_FILE_BYTES, MAX_IMAGE_PIXEL_BYTES, check_file, size_text
 
 LINEAR_SPACE = "lin_rec709_scene"
 SRGB_SPACE = "srgb_rec709_scene"
@@ -169,10 +170,7 @@ def _discard(tmp: Path) -> None:
 def _open(path: str | os.PathLike[str]) -> tuple[oiio.ImageInput, oiio.ImageSpec]:
     where = str(path)
     p = Path(path)
-    if not p.exists():
-        raise BeamslError("image file not found", where)
-    if p.is_dir():
-        raise BeamslError("is a directory, not an image file", where)
+    check_file(p, MAX_IMAGE_FILE_BYTES, "image file")  # OIIO's open would block on a FIFO
     inp = oiio.ImageInput.open(str(p))
     if inp is None:
         err = oiio.geterror() or "not a readable image"
@@ -182,6 +180,16 @@ def _open(path: str | os.PathLike[str]) -> tuple[oiio.ImageInput, oiio.ImageSpec
         inp.close()
         raise BeamslError(f"image is empty ({spec.width} x {spec.height}, "
                           f"{spec.nchannels} channels)", where)
+    # judged from the header, before any pixel is decoded
+    if spec.depth > 1:
+        inp.close()
+        raise BeamslError(f"image is a volume ({spec.width} x {spec.height} x {spec.depth}); "
+                          "a 2D image is needed", where)
+    if spec.width * spec.height * spec.nchannels * 4 > MAX_IMAGE_PIXEL_BYTES:
+        inp.close()
+        raise BeamslError(f"image is too large: {spec.width} x {spec.height}, "
+                          f"{spec.nchannels} channels take more than "
+                          f"{size_text(MAX_IMAGE_PIXEL_BYTES)} as float32", where)
     return inp, spec
 
 

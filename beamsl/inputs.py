@@ -34,7 +34,7 @@ MAX_BEAM_ARRAYS = 4096             # arrays (members) in one beam file
 MAX_IMAGE_FILE_BYTES = 4 * GiB     # one texture or depth image on disk
 MAX_IMAGE_PIXEL_BYTES = 2 * GiB    # its pixels as float32, all channels, from its header
 
-_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
           (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
           (stat.S_ISSOCK, "a socket"))
 

@@ -2,9 +2,11 @@
 (``backend="opencl"``) or the float64 reference interpreter (``backend="interp"``)."""
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -15,6 +17,7 @@ from .camera import Camera
 from .compiler import Shader
 from .diagnostics import BeamslError
 from .fold import FoldError, fold
+from .inputs import UNCONFINED, FileAccess, shown_path
 from .medium import Medium
 from .optimise import PASSES, RENDER_PASSES, Specialisation
 from .shader_kinds import KERNEL_MODELS
@@ -163,11 +166,14 @@ def coerce_param(v: Any, t: Type, name: str) -> Any:
 
 
 def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
-                     params: Mapping[str, Any], kernel_names: list[str] | None = None
-                     ) -> dict[str, BoundTexture]:
+                     params: Mapping[str, Any], kernel_names: list[str] | None = None, *,
+                     access: FileAccess = UNCONFINED, base_dir: str | os.PathLike[str] | None
+                     = None) -> dict[str, BoundTexture]:
     """Texture name -> texture, for every name the shader looks up.  ``textures`` maps
     names to paths, Textures, or dicts ``{"file": path, "wrap": mode}``; a name not in it
-    is read as a file path."""
+    is read as a file path relative to ``base_dir`` (default: the working folder).  Under a
+    confined ``access`` every file must lie in its folders, and a name not in ``textures``
+    must be a relative path."""
     names = list(shader.result.textures)
     for p in shader.decl.params:
         if p.symbol is not None and p.symbol.type == Type.STRING and p.name in params:
@@ -185,7 +191,16 @@ def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
         if isinstance(entry, BoundTexture):
             out[name] = entry
             continue
-        tex = entry if isinstance(entry, Texture) else load_texture(str(entry))
+        if isinstance(entry, Texture):
+            tex = entry
+        elif name in table:
+            tex = load_texture(str(entry), access=access)
+        else:
+            path = access.resolve(name, Path(base_dir if base_dir is not None else "."),
+                                  f"texture {shown_path(name)} (named by shader "
+                                  f"'{shader.name}', not listed in the textures)",
+                                  shader.program.main_file)
+            tex = load_texture(path, access=access)
         out[name] = BoundTexture(tex, wrap)
     return out
 
@@ -200,16 +215,20 @@ def _used_as_texture(shader: Shader, pname: str) -> bool:
 
 def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None = None,
            params: Mapping[str, Any] | None = None, textures: Mapping[str, Any] | None = None,
-           options: RenderOptions | None = None, backend: str = "opencl") -> RenderResult:
+           options: RenderOptions | None = None, backend: str = "opencl", *,
+           access: FileAccess = UNCONFINED, base_dir: str | os.PathLike[str] | None = None
+           ) -> RenderResult:
     """Render ``beams`` through ``shader`` seen by ``camera``; returns an (H, W, 3)
-    float32 image (linear radiance) and statistics."""
+    float32 image (linear radiance) and statistics.  ``access`` and ``base_dir`` say where
+    texture files may be read and where names the shader uses but ``textures`` does not
+    list are found (see resolve_textures)."""
     options = options or RenderOptions()
     medium = medium or Medium()
     # arrays may have been changed in place since construction: check them again
     beams.validate()
     camera.validate()
     values = resolve_params(shader, params)
-    tex = resolve_textures(shader, textures, values)
+    tex = resolve_textures(shader, textures, values, access=access, base_dir=base_dir)
     if backend == "interp":
         from .render_interp import render_interp
         return render_interp(shader, beams, camera, medium, values, tex, options)

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from .diagnostics import BeamslError
 from .image_io import read_image
+from .inputs import UNCONFINED, FileAccess
 
 WRAP_PERIODIC = 0
 WRAP_CLAMP = 1
@@ -127,22 +128,23 @@ def texture_from_array(texels: ArrayLike, path: str = "<memory>") -> Texture:
 _CACHE: dict[tuple[str, int, int], Texture] = {}
 
 
-def load_texture(path: str | os.PathLike[str]) -> Texture:
+def load_texture(path: str | os.PathLike[str], *, access: FileAccess = UNCONFINED) -> Texture:
     """Load a 1D texture from row 0 (the top row) of an image file, cached.
 
     A 1D texture is normally a W x 1 image; taller images contribute only row 0.  Colours
     are linear (sRGB-tagged files such as PNG are decoded by OIIO); one- and two-channel
     images are grey broadcast to RGB; otherwise the first three channels (R, G, B in
     OIIO's order) are used and alpha is dropped.  The cache key is (resolved path, mtime, size), so
-    an edited file is reloaded.  Missing, unreadable, empty or non-finite files raise
-    BeamslError naming the path (and the texel at fault).
+    an edited file is reloaded.  Missing, unreadable, empty, oversized or non-finite files, and
+    in confined mode (``access``) files outside its folders, raise BeamslError naming the path
+    (and the texel at fault).
     """
     where = str(path)
-    p = Path(path)
+    p = access.check(path, "texture", where)
     try:
         resolved = p.resolve()
         st = resolved.stat()
-    except OSError:
+    except (OSError, RuntimeError, ValueError):
         raise BeamslError("texture file not found", where) from None
     key = (str(resolved), st.st_mtime_ns, st.st_size)
     cached = _CACHE.get(key)
