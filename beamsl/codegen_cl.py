@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from . import ast as A
-from .diagnostics import CompileError, Diagnostic
+from .c_text import c_comment_text
+from .diagnostics import CompileError, Diagnostic, Span
 from .optimise import value_rates
 from .paths import RUNTIME_DIR
 from .shader_kinds import ShaderKind
@@ -135,10 +136,13 @@ class CodeGen:
         if t == Type.FLOAT:
             return V([flit(e.value)], False, t)
         if t == Type.INT:
-            return V([str(int(e.value)) if int(e.value) >= 0 else f"({int(e.value)})"], False, t)
+            return V([int_literal(int(e.value), e.span)], False, t)
         if t == Type.BOOL:
             return V(["1" if e.value else "0"], False, t)
-        return V([repr(e.value)], False, t)
+        # strings name textures and spline bases, which tex() and spline() resolve here in
+        # the generator: no string value ever becomes C
+        raise CompileError([Diagnostic("error", "E204", "a string value has no OpenCL form",
+                                       e.span)])
 
     def x_Name(self, e: A.Name) -> V:
         sym = e.ref
@@ -161,7 +165,9 @@ class CodeGen:
                 self.iface.attributes.append(sym.name)
             comps = [f"a_{sym.name}"] if n == 1 else [f"a_{sym.name}_{c}" for c in "xyz"]
             if sym.type == Type.INT:
-                comps = [f"((int)a_{sym.name})"]
+                # beam data are floats: truncate and saturate, as int(float) does (a plain
+                # C cast of an out-of-range float is undefined)
+                comps = [f"bsl_ftoi_s(a_{sym.name})"]
             return V(comps, False, sym.type)
         names = self.local_names(sym)
         return V(names, self.is_vec(sym), sym.type)
@@ -320,7 +326,9 @@ class CodeGen:
 
     def x_Call(self, e: A.Call) -> V:
         ov = e.ref
-        args = [self.expr(a) for a in e.args]
+        # a string argument (texture name, spline basis) is read from the AST, not lowered
+        args = [self.expr(a) if a.type != Type.STRING else V([], False, Type.STRING)
+                for a in e.args]
         if ov.runtime:
             self.runtime.add(ov.runtime)
         if e.name == "tex":
@@ -417,7 +425,7 @@ class CodeGen:
     def comment(self, st: A.Stmt) -> None:
         sp = st.span
         if sp.line > 0:
-            self.emit(f"// {sp.file.rsplit('/', 1)[-1]}:{sp.line}")
+            self.emit(f"// {c_comment_text(sp.file.rsplit('/', 1)[-1])}:{sp.line}")
 
     def stmt(self, st: A.Stmt) -> None:
         if isinstance(st, A.VarDecl):
@@ -472,17 +480,34 @@ class CodeGen:
                 self.mask = outer
                 self.emit("}")
         elif isinstance(st, A.For):
-            self.comment(st)
-            var = self.local_names(st.init.symbol)[0]
-            start = self.expr(st.init.init).comps[0]
-            cond = self.expr(st.cond).comps[0]
-            stepv = self.expr(st.step.value).comps[0]
-            self.emit(f"for (int {var} = {start}; {cond}; {var} {st.step.op} {stepv}) {{")
-            self.nested(st.body)
-            self.emit("}")
+            self.for_loop(st)
         elif isinstance(st, A.Return):
             raise CompileError([Diagnostic("error", "E203", "return left after inlining",
                                            st.span)])
+
+    def for_loop(self, st: A.For) -> None:
+        """The loop runs the checker's trip count (``A.For.trip_count``), as the
+        interpreter does; the counter ``i = start + k * step`` is formed in uint, so no
+        step, the last one included, can overflow (and hang on) a C int."""
+        if st.trip_count < 0:
+            raise CompileError([Diagnostic("error", "E205", "loop without a checked trip "
+                                           "count", st.span)])
+        self.comment(st)
+        var = self.local_names(st.init.symbol)[0]
+        start = self.expr(st.init.init)
+        step = self.expr(st.step.value)
+        if start.type != Type.INT or step.type != Type.INT or start.vec or step.vec:
+            raise CompileError([Diagnostic("error", "E205", "loop start and step must be "
+                                           "uniform ints", st.span)])
+        k = self.fresh("trip")
+        sign = "+" if st.step.op == "+=" else "-"
+        self.emit(f"for (int {k} = 0; {k} < {st.trip_count}; ++{k}) {{")
+        self.indent += 1
+        self.emit(f"const int {var} = as_int(as_uint({start.comps[0]}) {sign} "
+                  f"(uint){k} * as_uint({step.comps[0]}));")
+        self.indent -= 1
+        self.nested(st.body)
+        self.emit("}")
 
     def nested(self, st: A.Stmt) -> None:
         self.indent += 1
@@ -512,6 +537,17 @@ class CodeGen:
         else:
             for nm, c in zip(names, comps):
                 self.emit(f"{nm} = {c};")
+
+
+def int_literal(x: int, span: Span | None = None) -> str:
+    """A C expression of type int with value ``x`` (an int32): INT_MIN is spelled
+    ``(-2147483647 - 1)``, since ``-2147483648`` is the negation of a long in C."""
+    if not -2 ** 31 <= x < 2 ** 31:
+        raise CompileError([Diagnostic("error", "E206", f"int constant {x} is outside the "
+                                       "32-bit range", span)])
+    if x == -2 ** 31:
+        return "(-2147483647 - 1)"
+    return str(x) if x >= 0 else f"({x})"
 
 
 def _trivial(c: str) -> bool:
