@@ -26,7 +26,8 @@ from .diagnostics import BeamslError
 
 MiB = 1 << 20
 GiB = 1 << 30
-MAX_SOURCE_BYTES = 4 * MiB         # one shader source or include
+MAX_SOURCE_BYTES = 1 * MiB         # one shader source or include (real ones are a few KiB)
+MAX_TOTAL_SOURCE_BYTES = 4 * MiB   # all the files of one compile, includes and prelude too
 MAX_SCENE_BYTES = 16 * MiB         # one scene file
 MAX_BEAM_FILE_BYTES = 4 * GiB      # one .npz beam file on disk
 MAX_BEAM_ARRAY_BYTES = 4 * GiB     # its arrays once decompressed, from their headers
@@ -224,7 +225,8 @@ def check_npz(archive: np.lib.npyio.NpzFile, where: str, limit: int = MAX_BEAM_A
                               f"{total} bytes so far)", where)
 
 
-__all__ = ["FileAccess", "UNCONFINED", "MAX_SOURCE_BYTES", "MAX_SCENE_BYTES",
+__all__ = ["FileAccess", "UNCONFINED", "MAX_SOURCE_BYTES", "MAX_TOTAL_SOURCE_BYTES",
+           "MAX_SCENE_BYTES",
            "MAX_BEAM_FILE_BYTES", "MAX_BEAM_ARRAY_BYTES", "MAX_IMAGE_FILE_BYTES",
            "MAX_IMAGE_PIXEL_BYTES", "check_file", "check_npz", "open_limited", "read_limited",
            "size_text", "shown_path"]

@@ -15,14 +15,15 @@ from pathlib import Path
 from typing import Mapping, NamedTuple, Sequence
 
 from .diagnostics import BeamslError, DiagnosticSink, Note, SourceCache, Span
-from .inputs import MAX_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited
+from .inputs import (MAX_SOURCE_BYTES, MAX_TOTAL_SOURCE_BYTES, UNCONFINED, FileAccess,
+                     read_limited, size_text)
 
 PREPROCESSOR_CODES: dict[str, str] = {
     "E001": "a source is not text: invalid UTF-8, a NUL byte, or a lone surrogate",
     "E002": "unterminated /* comment",
     "E030": "#include file not found",
     "E031": "#include cycle",
-    "E032": "#include nested too deep, or too many #includes",
+    "E032": "#include nested too deep, too many #includes, or too much included text",
     "E033": "malformed #include",
     "E034": "#error directive",
     "E035": "unknown preprocessor directive",
@@ -181,6 +182,7 @@ class _File:
     lines: list[str]
     guard: str | None
     ends_in_comment: bool
+    size: int  # characters, counted against MAX_TOTAL_SOURCE_BYTES each time it is processed
 
 
 @dataclass
@@ -328,6 +330,7 @@ class Preprocessor:
         self.dir_keys: dict[Path, str] = {}  # folder -> its resolved path, for de-duplication
         self.cut_short = False
         self.includes = 0
+        self.text_budget = MAX_TOTAL_SOURCE_BYTES
         self._budget_reported = False
         self._depth_reported = False
         self._names_re: re.Pattern[str] | None = None
@@ -340,7 +343,13 @@ class Preprocessor:
     def run(self, text: str, filename: str, prelude: Sequence[str] = ()) -> Preprocessed:
         """Preprocess the prelude files, then ``text`` (the contents of ``filename``)."""
         self.files.append(filename)
+        if len(text) > MAX_SOURCE_BYTES:
+            self.sink.error("E043", f"{show(filename, 160)} is too large: {len(text)} characters, "
+                                    f"over the limit of {size_text(MAX_SOURCE_BYTES)}",
+                            Span(filename, 0, 0, 0, 0))
+            return Preprocessed([], [], self.files, True)
         main = self._make_file(_file_key(filename), filename, text)
+        self.text_budget -= main.size
         self.main_key = main.key
         self.cut_short = main.ends_in_comment
         for name in prelude:
@@ -361,7 +370,7 @@ class Preprocessor:
         if name not in self.files:
             self.files.append(name)
         lines, ends_in_comment = strip_comments(text, name, self.sink)
-        f = _File(key, name, lines, _include_guard(lines), ends_in_comment)
+        f = _File(key, name, lines, _include_guard(lines), ends_in_comment, len(text))
         self.cache[key] = f
         return f
 
@@ -436,6 +445,13 @@ class Preprocessor:
             f = self._make_file(key, str(path), text)
             if f.guard is not None and f.guard in self.macros:
                 return
+        self.text_budget -= f.size
+        if self.text_budget < 0:
+            if self.text_budget + f.size >= 0:  # the first time only
+                self.sink.error("E032", f"more than {size_text(MAX_TOTAL_SOURCE_BYTES)} of "
+                                        "source text in one shader (the main file and each "
+                                        "#include, counted every time it is included)", where)
+            return
         self._process(f, where)
 
     def _cycle_error(self, path: Path, where: Span | None) -> None:

@@ -23,8 +23,8 @@ import beamsl.image_io
 from beamsl.beams import load_beams
 from beamsl.diagnostics import BeamslError, CompileError, diagnostics_json
 from beamsl.image_io import read_image, write_image
-from beamsl.inputs import (MAX_BEAM_ARRAY_BYTES, MAX_BEAM_ARRAYS, MAX_SOURCE_BYTES, UNCONFINED,
-                           FileAccess, read_limited)
+from beamsl.inputs import (MAX_BEAM_ARRAY_BYTES, MAX_BEAM_ARRAYS, MAX_SOURCE_BYTES,
+                           MAX_TOTAL_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited)
 from beamsl.paths import STDLIB_DIR
 from beamsl.render import resolve_textures
 
@@ -218,13 +218,26 @@ def test_sources_over_the_cap_are_refused(tree) -> None:
     big = tree["proj"] / "big.bsl"
     big.write_bytes(b"// " + b"x" * MAX_SOURCE_BYTES + b"\n")
     (d,) = refused(big).diagnostics
-    assert d.code == "E043" and "too large" in d.message and "4 MiB" in d.message
+    assert d.code == "E043" and "too large" in d.message and "1 MiB" in d.message
     main = write_main(tree["proj"], '#include "big.bsl"')
     (d,) = refused(main).diagnostics
     assert d.code == "E043" and "too large" in d.message and (d.span.line, d.span.col) == (2, 12)
     with pytest.raises(BeamslError, match="over the limit of 10 bytes") as info:
         read_limited(main, 10, "scene file")
     assert info.value.where == str(main)
+    (d,) = refused(big.read_text() + MAIN).diagnostics  # source text, too
+    assert d.code == "E043" and "'<string>' is too large" in d.message
+
+
+def test_text_included_over_and_over_is_bounded(tree) -> None:
+    lib = tree["proj"] / "lib.bsl"
+    lib.write_text(("// " + "x" * 61 + "\n") * 10_000)  # 640 000 characters, no guard
+    n = MAX_TOTAL_SOURCE_BYTES // 640_000 + 1
+    main = tree["proj"] / "main.bsl"
+    main.write_text('#include "lib.bsl"\n' * n + MAIN)
+    (d,) = refused(main).diagnostics
+    assert d.code == "E032" and "more than 4 MiB of source text" in d.message
+    assert d.span.line == n
 
 
 def test_directories_are_refused(tmp_path) -> None:
