@@ -7,10 +7,12 @@ from typing import Any
 
 import numpy as np
 
+from .budget import BYTES_PER_PIXEL, DEPTH_BYTES_PER_PIXEL, check_allocation
 from .diagnostics import BeamslError
 
 _WHERE = "camera"
 _F32_MAX = float(np.finfo(np.float32).max)
+MAX_IMAGE_SIDE = 65536  # pixels; the kernel indexes pixels with int32 (65536^2 / 2 fits)
 
 
 def _vec3(value: Any, name: str) -> np.ndarray:
@@ -26,15 +28,41 @@ def _vec3(value: Any, name: str) -> np.ndarray:
 
 
 def _size(value: Any, name: str) -> int:
+    bad = BeamslError(f"'{name}' must be a whole number in 1..{MAX_IMAGE_SIDE}, got "
+                      f"{_shown(value)}", _WHERE)
     if isinstance(value, (bool, np.bool_)):
-        raise BeamslError(f"'{name}' must be a whole number >= 1, got {value!r}", _WHERE)
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise BeamslError(f"'{name}' must be a whole number >= 1, got {value!r}", _WHERE) from None
-    if not math.isfinite(number) or number != int(number) or number < 1:
-        raise BeamslError(f"'{name}' must be a whole number >= 1, got {value!r}", _WHERE)
+        raise bad
+    if isinstance(value, (int, np.integer)):
+        number = float(min(max(int(value), -1), MAX_IMAGE_SIDE + 1))
+    else:
+        try:
+            number = float(value)
+        except (TypeError, ValueError, OverflowError):
+            raise bad from None
+    if not (math.isfinite(number) and number == int(number) and 1 <= number <= MAX_IMAGE_SIDE):
+        raise bad
     return int(number)
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, (int, np.integer)) and abs(int(value)) >= 10 ** 20:
+        return f"a {len(str(abs(int(value))))}-digit number"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def image_bytes(width: int, height: int, backend: str = "opencl", depth: bool = False) -> int:
+    """Peak memory a render of a ``width`` x ``height`` image needs (beamsl.budget)."""
+    return width * height * (BYTES_PER_PIXEL[backend] + (DEPTH_BYTES_PER_PIXEL if depth else 0))
+
+
+def check_image_size(width: int, height: int, backend: str = "opencl", depth: bool = False,
+                     where: str | None = _WHERE, key: str = "'width' x 'height'") -> None:
+    """A clear BeamslError, before anything is allocated, when rendering a ``width`` x
+    ``height`` image needs more memory than the machine has; ``key`` begins the message."""
+    check_allocation(image_bytes(width, height, backend, depth),
+                     f"{key}: rendering a {width} x {height} image"
+                     f"{' with a depth image' if depth else ''}", where)
 
 
 def _normalize(v: np.ndarray) -> np.ndarray:
@@ -80,6 +108,7 @@ class Camera:
         self.fov = fov
         self.width = _size(self.width, "width")
         self.height = _size(self.height, "height")
+        check_image_size(self.width, self.height, depth=self.depth is not None)
         forward = self.look_at - self.position
         norm_f = float(np.linalg.norm(forward))
         if not norm_f > 0.0 or not math.isfinite(norm_f):
@@ -115,11 +144,16 @@ class Camera:
         self.up = m[:3, 1].copy()
 
     def _checked_depth(self, depth: Any) -> np.ndarray:
+        want = (self.height, self.width)
+        # the shape first: converting a wrong-sized image to float64 could exhaust memory
+        if isinstance(depth, np.ndarray) and depth.shape != want:
+            raise BeamslError(f"'depth' must have shape (height, width) = "
+                              f"({self.height}, {self.width}), got {depth.shape}", _WHERE)
         try:
             d = np.asarray(depth, dtype=np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise BeamslError("'depth' must be an H x W array of numbers", _WHERE) from None
-        if d.shape != (self.height, self.width):
+        if d.shape != want:
             raise BeamslError(f"'depth' must have shape (height, width) = "
                               f"({self.height}, {self.width}), got {d.shape}", _WHERE)
         bad = ~np.isfinite(d) | (d < 0.0)

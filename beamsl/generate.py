@@ -13,33 +13,49 @@ from typing import Sequence
 import numpy as np
 
 from .beams import Beams
+from .budget import BYTES_PER_BEAM, check_allocation
 from .diagnostics import BeamslError
 
 # SmallUPBP caps a beam where its transmittance falls to 1e-9.
 MIN_TRANSMITTANCE = 1e-9
 _GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
+MAX_COUNT = 2 ** 31 - 1  # beam ids and indices are int32 on the device
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
 
 
 def _vec3(value: object, field: str, where: str) -> np.ndarray:
     try:
+        if np.asarray(value).dtype.kind in "bUSVMm":  # bools, strings, dates
+            raise TypeError
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise BeamslError(f"{field} must be 3 numbers, got {value!r}", where) from None
+    except (TypeError, ValueError, OverflowError):
+        raise BeamslError(f"'{field}' must be 3 numbers, got {_shown(value)}", where) from None
     if arr.shape != (3,):
-        raise BeamslError(f"{field} must be 3 numbers, got shape {arr.shape}", where)
+        raise BeamslError(f"'{field}' must be 3 numbers, got shape {arr.shape}", where)
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
-        raise BeamslError(f"{field}[{bad[0]}] is not finite ({arr[bad[0]]})", where)
+        raise BeamslError(f"'{field}[{bad[0]}]' is not finite ({arr[bad[0]]})", where)
     return arr
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _positive(value: object, field: str, where: str) -> float:
     try:
+        if not _is_real(value):
+            raise TypeError
         x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise BeamslError(f"{field} must be a number, got {value!r}", where) from None
+    except (TypeError, ValueError, OverflowError):
+        raise BeamslError(f"'{field}' must be a number, got {_shown(value)}", where) from None
     if not math.isfinite(x) or x <= 0.0:
-        raise BeamslError(f"{field} must be finite and > 0, got {x}", where)
+        raise BeamslError(f"'{field}' must be finite and > 0, got {x}", where)
     return x
 
 
@@ -99,43 +115,50 @@ def spot_light_beams(position: Sequence[float], direction: Sequence[float],
     axis = _vec3(direction, "direction", where)
     norm = float(np.linalg.norm(axis))
     if norm == 0.0:
-        raise BeamslError("direction must not be the zero vector", where)
+        raise BeamslError("'direction' must not be the zero vector", where)
     axis = axis / norm
     try:
+        if not _is_real(cone_angle):
+            raise TypeError
         angle = float(cone_angle)
-    except (TypeError, ValueError):
-        raise BeamslError(f"cone_angle must be a number, got {cone_angle!r}", where) from None
+    except (TypeError, ValueError, OverflowError):
+        raise BeamslError(f"'cone_angle' must be a number, got {_shown(cone_angle)}",
+                          where) from None
     if not (0.0 < angle < math.pi):
-        raise BeamslError(f"cone_angle must be in (0, pi) radians, got {angle}", where)
+        raise BeamslError(f"'cone_angle' must be in (0, pi) radians, got {angle}", where)
     pw = _vec3(power, "power", where)
     if float(pw.min()) < 0.0:
-        raise BeamslError(f"power {pw.tolist()} has a negative channel", where)
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise BeamslError(f"count must be an integer >= 1, got {count!r}", where)
+        raise BeamslError(f"'power' {pw.tolist()} has a negative channel", where)
+    if isinstance(count, (bool, np.bool_)) or not isinstance(count, (int, np.integer)) \
+            or not 1 <= count <= MAX_COUNT:
+        raise BeamslError(f"'count' must be an integer in 1..{MAX_COUNT}, got {_shown(count)}",
+                          where)
     count = int(count)
     r = _positive(radius, "radius", where)
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
-        raise BeamslError(f"seed must be an integer, got {seed!r}", where)
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, (bool, np.bool_)) \
+            or seed < 0:
+        raise BeamslError(f"'seed' must be an integer >= 0, got {_shown(seed)}", where)
+    check_allocation(count * BYTES_PER_BEAM, f"'count': generating and rendering {count} beams", where)
 
     st = None if sigma_t is None else _vec3(sigma_t, "sigma_t", where)
     if st is not None and float(st.min()) < 0.0:
-        raise BeamslError(f"sigma_t {st.tolist()} has a negative channel", where)
+        raise BeamslError(f"'sigma_t' {st.tolist()} has a negative channel", where)
     lengths: np.ndarray | None = None
     dirs = cone_directions(axis, angle, count, int(seed))
     if bounds is not None:
         try:
             lo_raw, hi_raw = bounds
         except (TypeError, ValueError):
-            raise BeamslError("bounds must be (min, max), two points", where) from None
+            raise BeamslError("'bounds' must be (min, max), two points", where) from None
         lo = _vec3(lo_raw, "bounds min", where)
         hi = _vec3(hi_raw, "bounds max", where)
         for k in range(3):
             if not lo[k] < hi[k]:
-                raise BeamslError(f"bounds min[{k}] ({lo[k]}) must be < max[{k}] ({hi[k]})",
+                raise BeamslError(f"'bounds' min[{k}] ({lo[k]}) must be < max[{k}] ({hi[k]})",
                                   where)
             if not lo[k] <= pos[k] <= hi[k]:
-                raise BeamslError(f"position[{k}] ({pos[k]}) lies outside bounds "
-                                  f"[{lo[k]}, {hi[k]}]", where)
+                raise BeamslError(f"'position[{k}]' must lie within 'bounds' [{lo[k]}, "
+                                  f"{hi[k]}], got {pos[k]}", where)
         lengths = box_exit_distance(pos, dirs, lo, hi)
     if max_length is not None:
         cap = _positive(max_length, "max_length", where)
@@ -145,7 +168,7 @@ def spot_light_beams(position: Sequence[float], direction: Sequence[float],
             raise BeamslError("beam length is undefined: give bounds, max_length or sigma_t",
                               where)
         if float(st.min()) == 0.0:
-            raise BeamslError(f"sigma_t {st.tolist()} has a zero channel, so beams never fade:"
+            raise BeamslError(f"'sigma_t' {st.tolist()} has a zero channel, so beams never fade:"
                               " give bounds or max_length", where)
         lengths = np.full(count, -math.log(MIN_TRANSMITTANCE) / float(st.min()))
 

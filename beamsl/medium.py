@@ -1,6 +1,7 @@
 """The participating medium, and Section 5's deduction of sigma from target colours."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -9,11 +10,19 @@ from .diagnostics import BeamslError
 from .shader_kinds import PHASE_MODELS
 
 
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _rgb(value: object, name: str, where: str | None = None, positive: bool = False) -> np.ndarray:
     try:
+        if np.asarray(value).dtype.kind in "bUSVMm":  # bools, strings, dates
+            raise TypeError
         a = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise BeamslError(f"'{name}' must be a number or 3 numbers, got {value!r}", where) from None
+    except (TypeError, ValueError, OverflowError):
+        raise BeamslError(f"'{name}' must be a number or 3 numbers, got {_shown(value)}",
+                          where) from None
     if a.size == 1:
         a = np.repeat(a, 3)
     if a.size != 3:
@@ -27,6 +36,23 @@ def _rgb(value: object, name: str, where: str | None = None, positive: bool = Fa
         raise BeamslError(f"'{name}' must be {'positive' if positive else '>= 0'}, got "
                           f"{a.tolist()}", where)
     return a
+
+
+def _scalar(value: object, name: str, lo: float, hi: float, closed: bool = False) -> float:
+    """A finite number in (lo, hi), or [lo, hi) with ``closed``."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+    try:
+        x = float(value) if ok else math.nan  # type: ignore[arg-type]
+    except OverflowError:
+        x = math.nan
+    if not (math.isfinite(x) and (lo <= x if closed else lo < x) and x < hi):
+        left = "[" if closed else "("
+        right = ")" if math.isfinite(hi) else ""
+        span = f"{left}{lo:g}, {hi:g}{right}" if math.isfinite(hi) else f">= {lo:g}"
+        raise BeamslError(f"{name} must be {'in ' + span if math.isfinite(hi) else span}, "
+                          f"got {_shown(value)}")
+    return x
 
 
 @dataclass
@@ -43,13 +69,10 @@ class Medium:
     def __post_init__(self) -> None:
         self.sigma_s = _rgb(self.sigma_s, "sigma_s")
         self.sigma_a = _rgb(self.sigma_a, "sigma_a")
-        if self.phase not in PHASE_MODELS:
-            raise BeamslError(f"unknown phase function '{self.phase}' (choose from "
+        if not isinstance(self.phase, str) or self.phase not in PHASE_MODELS:
+            raise BeamslError(f"unknown phase function {_shown(self.phase)} (choose from "
                               f"{', '.join(sorted(PHASE_MODELS))})")
-        g = float(self.g)
-        if not np.isfinite(g) or not -1.0 < g < 1.0:
-            raise BeamslError(f"phase asymmetry g must be in (-1, 1), got {self.g}")
-        self.g = g
+        self.g = _scalar(self.g, "phase asymmetry g", -1.0, 1.0)
 
     @property
     def sigma_t(self) -> np.ndarray:
@@ -70,13 +93,14 @@ class Medium:
         With ``albedo`` instead (Eq. 7): sigma_s = -albedo log(C2/C1),
         Phi = (C1/sigma_s)(C1/C2)^z.  Returns (medium, power).  Needs 0 < C2 < C1.
         """
+        z = _scalar(z, "target distance z", 0.0, math.inf, closed=True)
         c1a = _rgb(c1, "target color C1", positive=True)
         c2a = _rgb(c2, "target color C2", positive=True)
         if np.any(c2a >= c1a):
             raise BeamslError("target colours need C2 < C1 in every channel for a physical "
                               f"medium (C1={c1a.tolist()}, C2={c2a.tolist()})")
         sigma_t = -np.log(c2a / c1a)
-        ratio = (c1a / c2a) ** float(z)
+        ratio = (c1a / c2a) ** z
         if (power is None) == (albedo is None):
             raise BeamslError("give exactly one of 'power' and 'albedo' with target colours")
         if power is not None:

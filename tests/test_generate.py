@@ -100,9 +100,21 @@ BAD = [
     ({"max_length": None}, "bounds, max_length or sigma_t"),
     ({"max_length": None, "sigma_t": [0.1, 0.0, 0.2]}, "sigma_t"),
     ({"sigma_t": [0.1, float("nan"), 0.2]}, "sigma_t[1]"),
-    ({"bounds": ([1, -1, -1], [-1, 1, 1])}, "bounds min[0]"),
+    ({"bounds": ([1, -1, -1], [-1, 1, 1])}, "'bounds' min[0]"),
     ({"bounds": ([-1, -1, -1], [1, 1, 1]), "position": [0.0, 2.0, 0.0]}, "position[1]"),
     ({"seed": 1.5}, "seed"),
+    ({"seed": -1}, "'seed' must be an integer >= 0"),
+    ({"seed": True}, "seed"),
+    ({"count": 2 ** 31}, "'count' must be an integer in 1..2147483647"),
+    ({"radius": True}, "'radius' must be a number"),
+    ({"cone_angle": "x"}, "'cone_angle' must be a number"),
+    ({"cone_angle": 10 ** 400}, "'cone_angle' must be a number"),
+    ({"power": "bright"}, "'power' must be 3 numbers"),
+    ({"bounds": 5}, "'bounds' must be (min, max)"),
+    ({"bounds": [[1]]}, "'bounds' must be (min, max)"),
+    ({"bounds": "x"}, "'bounds' must be (min, max)"),
+    # 2^31 - 1 beams need ~1 TiB: refused before anything is allocated, on any machine
+    ({"count": 2 ** 31 - 1}, "'count': generating and rendering 2147483647 beams needs ~1024 GiB of memory"),
 ]
 
 
