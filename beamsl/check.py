@@ -445,6 +445,10 @@ class Checker:
         sym = st.init.symbol
         self.used_symbols.add(id(sym))
         self._expr(st.cond)
+        if isinstance(st.step.target, A.Name) and st.step.target.id == st.init.name:
+            self._expr(st.step.value)
+            st.step.target.ref = sym
+            st.step.target.type = Type.INT
         trip = self._trip_count(st)
         outer = 1
         for lv in self.ctx.loop_vars:
@@ -457,10 +461,6 @@ class Checker:
         if sym is not None:
             sym.trip = trip or 1  # type: ignore[attr-defined]
             self.ctx.loop_vars.append(sym)
-        if isinstance(st.step.target, A.Name) and st.step.target.id == st.init.name:
-            self._expr(st.step.value)
-            st.step.target.ref = sym
-            st.step.target.type = Type.INT
         self._scoped(st.body)
         if sym is not None:
             self.ctx.loop_vars.pop()
@@ -474,6 +474,13 @@ class Checker:
                             st.init.span)
             return None
         c = st.cond
+        if (isinstance(c, A.Binary) and isinstance(c.left, A.Construct) and c.left.args
+                and isinstance(c.left.args[0], A.Name) and c.left.args[0].id == st.init.name
+                and _folds(c.right)):
+            # the int counter was converted to compare with a constant float bound
+            self.sink.error("E112", f"the loop bound must be an int, not {c.right.type} "
+                            "(write int(...) to truncate)", c.right.span)
+            return None
         if not (isinstance(c, A.Binary) and c.op in ("<", "<=", ">", ">=", "!=")
                 and isinstance(c.left, A.Name) and c.left.id == st.init.name):
             self.sink.error("E112", msg, c.span)
@@ -483,6 +490,10 @@ class Checker:
                 and step.op in ("+=", "-=")):
             self.sink.error("E112", "the loop step must be 'i += C', 'i -= C', 'i++' or 'i--'",
                             step.span)
+            return None
+        if step.value.type not in (Type.INT, None):
+            self.sink.error("E112", f"the loop step must be an int, not {step.value.type}",
+                            step.value.span)
             return None
         bounds: list[int] = []
         for part in (st.init.init, c.right, step.value):
@@ -498,6 +509,10 @@ class Checker:
             self.sink.error("E113", "the loop step is zero: the loop would never end", step.span)
             return None
         op = c.op
+        # The counter takes the values start + k * inc (exact: the kernel forms them in
+        # uint) for k below the count; every one of them passes the int comparison, so
+        # lies between start and an int bound: no value the body sees, nor the step
+        # that ends the loop, wraps around.
         # closed form for the ordered comparisons; != must land exactly on the bound
         if op in ("<", "<="):
             lim = stop if op == "<" else stop + 1
@@ -1035,3 +1050,12 @@ def _defined_before_read(body: list[A.Stmt], name: str) -> bool:
 def check(program: A.Program, sink: DiagnosticSink) -> CheckResult | None:
     """Type-check ``program`` in place; returns None if it has no usable shader."""
     return Checker(program, sink).run()
+
+
+def _folds(e: A.Expr) -> bool:
+    """Whether ``e`` is a compile-time constant."""
+    try:
+        fold(e)
+    except FoldError:
+        return False
+    return True
