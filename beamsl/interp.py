@@ -217,7 +217,10 @@ class Interpreter:
             if sym.type.is_triple:
                 v = np.asarray(v, dtype=np.float64)
                 return v.reshape(3, 1) if v.shape == (3,) else v
-            return np.asarray(v, dtype=np.int64 if sym.type == Type.INT else np.float64)
+            if sym.type == Type.INT:
+                # an int attribute's beam data are floats: converted as int(float) does
+                return sem.to_int(v) if sym.kind == "attribute" else np.asarray(v, np.int64)
+            return np.asarray(v, dtype=np.float64)
         key = self._key(sym)
         if key not in f.values:
             return _zero(sym.type)

@@ -405,6 +405,23 @@ def test_control_flow_matches_interpreter(name: str, level: tuple[int, bool, Any
     assert len(np.unique(want["contribution"][:, :GROUP].round(9), axis=1)) > 2
 
 
+def test_int_attribute_converts_like_int_of_a_float() -> None:
+    """Beam data are floats: an int attribute truncates and saturates (as int(float)
+    does) in both backends, where a plain C cast of 1e10 would be undefined."""
+    sh = compile_cached("shader t(attribute int group = 0) { fe = color(float(group % 1000), "
+                        "float(group / 1000000), float(group)); }")
+    data = [1e10, -1e10, 2.7, -2.7, 2147483520.0, -3e9, 0.0, 5.0]
+    smp = make_samples(8, seed=5, attributes={"group": data})
+    want_int = np.repeat([2 ** 31 - 1, -2 ** 31, 2, -2, 2147483520, -2 ** 31, 0, 5], GROUP)
+    want = run_interp(sh, smp)["fe"]
+    np.testing.assert_array_equal(want[2], want_int)
+    np.testing.assert_array_equal(want[0], np.fmod(want_int, 1000))
+    for lanes in (1, 16):
+        got = run_cl(sh, smp, lanes=lanes)["fe"]
+        np.testing.assert_array_equal(got[:2], want[:2])
+        assert rel_err(got[2], want[2]) <= RTOL
+
+
 def test_optimised_interpretation_matches_unoptimised() -> None:
     smp = _cf_samples()
     for name, src in CONTROL_FLOW.items():
