@@ -13,7 +13,7 @@ from . import ast as A
 from .check import CheckResult, check
 from .diagnostics import BeamslError, CompileError, Diagnostic, DiagnosticSink, SourceCache
 from .fold import FoldError, fold
-from .inputs import MAX_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited
+from .inputs import MAX_SOURCE_BYTES, OUTSIDE, UNCONFINED, FileAccess, read_limited
 from .kernel import KernelSource, generate
 from .optimise import PASSES, Specialisation, optimise
 from .paths import STDLIB_DIR
@@ -173,8 +173,8 @@ def compile(source: str | Path, *, filename: str | None = None,
     for d in include:
         if access.allowed(d) is None:
             raise CompileError([Diagnostic(
-                "error", "E044", f"include folder {show(str(d), 160)} is outside the folders "
-                "that confined mode allows", _file_span(str(d)))])
+                "error", "E044", f"include folder {show(str(d), 160)}: {OUTSIDE}",
+                _file_span(str(d)))])
     if isinstance(source, Path) or (isinstance(source, str) and "\n" not in source
                                     and source.endswith(".bsl")):
         path = Path(source)

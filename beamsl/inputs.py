@@ -35,6 +35,7 @@ MAX_BEAM_ARRAYS = 4096             # arrays (members) in one beam file
 MAX_IMAGE_FILE_BYTES = 4 * GiB     # one texture or depth image on disk
 MAX_IMAGE_PIXEL_BYTES = 2 * GiB    # its pixels as float32, all channels, from its header
 
+OUTSIDE = "outside the folders that confined mode allows"  # the wording of every refusal
 _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
           (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
           (stat.S_ISSOCK, "a socket"))
@@ -96,8 +97,7 @@ class FileAccess:
         in confined mode, resolved, and a BeamslError when it lies outside the roots."""
         full = self.allowed(path)
         if full is None:
-            raise BeamslError(f"{what} {shown_path(path)} is outside the folders that "
-                              "confined mode allows", where)
+            raise BeamslError(f"{what} {shown_path(path)}: {OUTSIDE}", where)
         return full
 
     def resolve(self, ref: str | os.PathLike[str], base: Path, what: str,
@@ -113,7 +113,10 @@ class FileAccess:
         if p.is_absolute():
             raise BeamslError(f"{what} {shown_path(ref)}: absolute paths are refused in "
                               "confined mode", where)
-        return self.check(base / p, what, where)
+        full = self.allowed(base / p)
+        if full is None:
+            raise BeamslError(f"{what} {shown_path(ref)}: {OUTSIDE}", where)
+        return full
 
 
 UNCONFINED = FileAccess()
@@ -225,8 +228,7 @@ def check_npz(archive: np.lib.npyio.NpzFile, where: str, limit: int = MAX_BEAM_A
                               f"{total} bytes so far)", where)
 
 
-__all__ = ["FileAccess", "UNCONFINED", "MAX_SOURCE_BYTES", "MAX_TOTAL_SOURCE_BYTES",
-           "MAX_SCENE_BYTES",
-           "MAX_BEAM_FILE_BYTES", "MAX_BEAM_ARRAY_BYTES", "MAX_IMAGE_FILE_BYTES",
-           "MAX_IMAGE_PIXEL_BYTES", "check_file", "check_npz", "open_limited", "read_limited",
-           "size_text", "shown_path"]
+__all__ = ["FileAccess", "UNCONFINED", "OUTSIDE", "MAX_SOURCE_BYTES", "MAX_TOTAL_SOURCE_BYTES",
+           "MAX_SCENE_BYTES", "MAX_BEAM_FILE_BYTES", "MAX_BEAM_ARRAY_BYTES", "MAX_BEAM_ARRAYS",
+           "MAX_IMAGE_FILE_BYTES", "MAX_IMAGE_PIXEL_BYTES", "check_file", "check_npz",
+           "open_limited", "read_limited", "size_text", "shown_path"]

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Mapping, NamedTuple, Sequence
 
 from .diagnostics import BeamslError, DiagnosticSink, Note, SourceCache, Span
-from .inputs import (MAX_SOURCE_BYTES, MAX_TOTAL_SOURCE_BYTES, UNCONFINED, FileAccess,
-                     read_limited, size_text)
+from .inputs import (MAX_SOURCE_BYTES, MAX_TOTAL_SOURCE_BYTES, OUTSIDE, UNCONFINED,
+                     FileAccess, read_limited, size_text)
 
 PREPROCESSOR_CODES: dict[str, str] = {
     "E001": "a source is not text: invalid UTF-8, a NUL byte, or a lone surrogate",
@@ -709,8 +709,7 @@ class Preprocessor:
                                  + [self.stdlib_dir])
         found, outside = self._search(fname, dirs)
         if found is None and outside:
-            self.sink.error("E044", f"#include {show(fname, 160)}: the file would lie outside the "
-                                    "folders that confined mode allows", where)
+            self.sink.error("E044", f"#include {show(fname, 160)}: {OUTSIDE}", where)
             return
         if found is None:
             stdlib = self._dir_key(self.stdlib_dir)

@@ -17,7 +17,7 @@ from .camera import Camera
 from .compiler import Shader
 from .diagnostics import BeamslError
 from .fold import FoldError, fold
-from .inputs import UNCONFINED, FileAccess, shown_path
+from .inputs import UNCONFINED, FileAccess
 from .medium import Medium
 from .optimise import PASSES, RENDER_PASSES, Specialisation
 from .shader_kinds import KERNEL_MODELS
@@ -197,9 +197,7 @@ def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
             tex = load_texture(str(entry), access=access)
         else:
             path = access.resolve(name, Path(base_dir if base_dir is not None else "."),
-                                  f"texture {shown_path(name)} (named by shader "
-                                  f"'{shader.name}', not listed in the textures)",
-                                  shader.program.main_file)
+                                  "texture", shader.program.main_file)
             tex = load_texture(path, access=access)
         out[name] = BoundTexture(tex, wrap)
     return out

@@ -83,7 +83,8 @@ def test_dotdot_escape_and_symlink_out_are_refused(tree) -> None:
     (proj / "lib" / "link.bsl").symlink_to(tree["secret"])
     main = write_main(proj, '#include "lib/link.bsl"')
     (d,) = refused(main, access=access).diagnostics
-    assert d.code == "E044" and "'lib/link.bsl'" in d.message and (d.span.line, d.span.col) == (2, 12)
+    assert d.code == "E044" and "'lib/link.bsl'" in d.message
+    assert (d.span.line, d.span.col) == (2, 12)
     # a linked folder leading outside is no way round either
     (proj / "out").symlink_to(tree["outside"], target_is_directory=True)
     main = write_main(proj, '#include "out/secret.bsl"')
@@ -172,7 +173,8 @@ def test_textures_outside_are_refused(tree, monkeypatch) -> None:
                           (str(outside / "ramp.exr"), "absolute paths are refused")]:
         with pytest.raises(BeamslError, match=message) as info:
             resolve_textures(sh, None, {"map": name}, access=access, base_dir=proj)
-        assert "named by shader 't'" in info.value.message
+        assert info.value.message.startswith(f"texture '{name}': ")
+        assert info.value.where == str(proj / "t.bsl")
     with pytest.raises(BeamslError, match="outside the folders"):
         resolve_textures(sh, {"ramp.exr": str(outside / "ramp.exr")}, {"map": "ramp.exr"},
                          access=access, base_dir=proj)
