@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -13,6 +12,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .atomic import atomic_output
 from .diagnostics import BeamslError
 from .inputs import MAX_BEAM_FILE_BYTES, check_npz, open_limited
 
@@ -576,20 +576,6 @@ def save_beams(beams: Beams, path: str | os.PathLike) -> None:
                        "curve_radius": c.radius, "curve_power": c.power,
                        "curve_beam_id": c.beam_id})
         arrays.update({f"curve_attr_{k}": v for k, v in c.attributes.items()})
-    folder = path.parent if str(path.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as err:
-        raise BeamslError(f"cannot write beam file: {err.strerror or err}", str(path)) from None
-    try:
-        with os.fdopen(fd, "wb") as f:
+    with atomic_output(path, "beam file") as tmp:
+        with open(tmp, "wb") as f:
             np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as err:
-        os.unlink(tmp)
-        raise BeamslError(f"cannot write beam file: {err.strerror or err}", str(path)) from None
-    except BaseException:
-        os.unlink(tmp)
-        raise

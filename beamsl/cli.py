@@ -341,6 +341,9 @@ def _jsonable(v: Any) -> Any:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``beamslc``; returns the exit status."""
+    if argv is None:  # the process's entry point, not a call from a host program
+        from .atomic import install_signal_handlers
+        install_signal_handlers()  # SIGTERM/SIGHUP unwind (temporaries go), exit 143/129
     ap = _parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = ap.parse_args(argv)

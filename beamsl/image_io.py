@@ -10,13 +10,13 @@ whose ``where`` is the path.
 from __future__ import annotations
 
 import os
-import uuid
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 import OpenImageIO as oiio
 
+from .atomic import atomic_output
 from .diagnostics import BeamslError
 from .inputs import MAX_IMAGE_FILE_BYTES, MAX_IMAGE_PIXEL_BYTES, check_file, size_text
 
@@ -34,6 +34,7 @@ FORMATS: dict[str, str] = {
 }
 EXR_DTYPES = ("half", "float")
 METADATA_PREFIX = "beamsl:"
+WRITE_ROWS = 64  # scanlines per write call: a multiple of EXR's 16- and 32-line blocks
 
 
 def image_format(path: str | os.PathLike[str]) -> str:
@@ -69,8 +70,9 @@ def _check_finite(a: np.ndarray, where: str) -> None:
     bad = ~np.isfinite(a)
     if bad.any():
         raise BeamslError(f"{int(bad.sum())} non-finite pixel value(s), first at {_first_bad(bad)}"
-                          f" = {a[tuple(np.argwhere(bad)[0])]}; pass allow_nonfinite=True to "
-                          f"write them anyway", where)
+                          f" = {a[tuple(np.argwhere(bad)[0])]}; to find the shader line and "
+                          f"beam that make it: beamslc render --debugnan (from Python: "
+                          f"allow_nonfinite=True writes them anyway)", where)
 
 
 def _spec(width: int, height: int, channels: int, fmt: str,
@@ -93,13 +95,14 @@ def _spec(width: int, height: int, channels: int, fmt: str,
     return spec
 
 
-def _encode_srgb(a: np.ndarray, allow_nonfinite: bool) -> np.ndarray:
+def _encode_srgb(a: np.ndarray, allow_nonfinite: bool, where: str) -> np.ndarray:
     if allow_nonfinite:
         a = np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=0.0)
     a = np.clip(a, 0.0, 1.0)
     out = oiio.ImageBufAlgo.colorconvert(oiio.ImageBuf(a), LINEAR_SPACE, SRGB_SPACE)
     if out.has_error:
-        raise RuntimeError(out.geterror())
+        raise BeamslError(f"cannot write image: sRGB conversion failed: {out.geterror()}",
+                          where)
     return np.asarray(out.get_pixels(oiio.FLOAT), dtype=np.float32).reshape(a.shape)
 
 
@@ -129,42 +132,40 @@ def write_image(path: str | os.PathLike[str], rgb: np.ndarray,
             big = np.abs(a) > HALF_MAX
             if big.any():
                 raise BeamslError(f"value {a[tuple(np.argwhere(big)[0])]} at {_first_bad(big)} "
-                                  f"overflows half precision (max {HALF_MAX:g}); "
-                                  f"use dtype='float'", where)
+                                  f"overflows half precision (max {HALF_MAX:g}); write "
+                                  f"32-bit floats: beamslc render --float, or dtype='float' "
+                                  f"from Python", where)
     else:
         pixel_type = "uint8"
     h, w, c = a.shape
     spec = _spec(w, h, c, pixel_type, metadata, where)
-    target = Path(path)
-    tmp = target.parent / f".{target.stem}.{uuid.uuid4().hex[:12]}.tmp{target.suffix}"
-    try:
-        if fmt != "exr":
-            a = _encode_srgb(a, allow_nonfinite)
-            spec.attribute("oiio:ColorSpace", SRGB_SPACE)
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None:
-            raise RuntimeError(oiio.geterror())
-        try:
-            if not out.open(str(tmp), spec) or not out.write_image(a):
-                raise RuntimeError(out.geterror())
-        finally:
-            if not out.close():
-                raise RuntimeError(out.geterror())
-        os.replace(tmp, target)
-    except (RuntimeError, OSError) as e:
-        _discard(tmp)
-        reason = str(e).replace(str(tmp), where) or type(e).__name__
-        raise BeamslError(f"cannot write image: {reason}", where) from None
-    except BaseException:
-        _discard(tmp)
-        raise
+    if fmt != "exr":
+        a = _encode_srgb(a, allow_nonfinite, where)
+        spec.attribute("oiio:ColorSpace", SRGB_SPACE)
+    with atomic_output(path, "image") as tmp:
+        _write_pixels(tmp, spec, a, where)
 
 
-def _discard(tmp: Path) -> None:
+def _write_pixels(tmp: Path, spec: oiio.ImageSpec, a: np.ndarray, where: str) -> None:
+    out = oiio.ImageOutput.create(str(tmp))
+    if out is None:
+        raise BeamslError(f"cannot write image: {oiio.geterror() or 'no writer'}", where)
+    ok = out.open(str(tmp), spec)
     try:
-        tmp.unlink(missing_ok=True)
-    except OSError:
-        pass
+        # strip by strip: Python runs signal handlers only between C calls, so one call
+        # for the whole image would hold off Ctrl-C or SIGTERM until a long write ends
+        for y in range(0, a.shape[0] if ok else 0, WRITE_ROWS):
+            if not out.write_scanlines(y, min(y + WRITE_ROWS, a.shape[0]), 0,
+                                       a[y:y + WRITE_ROWS]):
+                ok = False
+                break
+        error = "" if ok else out.geterror()
+    finally:
+        if not out.close() and ok:
+            ok, error = False, out.geterror()
+    if not ok:
+        reason = error.replace(str(tmp), where) or "the image writer failed"
+        raise BeamslError(f"cannot write image: {reason}", where)
 
 
 def _open(path: str | os.PathLike[str]) -> tuple[oiio.ImageInput, oiio.ImageSpec]:

@@ -218,3 +218,34 @@ def test_bad_files_are_errors_naming_the_path(tmp_path: Path) -> None:
     assert e.value.where == str(cut)
     with pytest.raises(BeamslError, match="directory"):
         read_depth(tmp_path)
+
+
+def test_refusals_name_the_cli_flag_and_the_python_argument(tmp_path: Path) -> None:
+    with pytest.raises(BeamslError) as e:
+        write_image(tmp_path / "big.exr", np.full((2, 2, 3), 7e4, np.float32))
+    assert "--float" in e.value.message and "dtype='float'" in e.value.message
+    nan = np.zeros((2, 2, 3), np.float32)
+    nan[1, 0, 2] = np.nan
+    with pytest.raises(BeamslError) as e:
+        write_image(tmp_path / "nan.exr", nan)
+    assert "--debugnan" in e.value.message and "allow_nonfinite=True" in e.value.message
+    assert "pass " not in e.value.message and _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("name", ["strips.exr", "strips.png", "strips.tif"])
+def test_strip_by_strip_writes_match_a_whole_image_write(tmp_path: Path, name: str) -> None:
+    # heights that are not a multiple of the strip height, and one shorter than a strip
+    for h in (image_io.WRITE_ROWS * 2 + 5, 3):
+        a = _pixels(h, 19, 0.4) + 0.5
+        write_image(tmp_path / name, a, dtype="float")
+        ref = tmp_path / f"ref{Path(name).suffix}"
+        spec = image_io._spec(19, h, 3, "float" if name.endswith(".exr") else "uint8", None,
+                              str(ref))
+        pixels = a
+        if not name.endswith(".exr"):
+            pixels = image_io._encode_srgb(a, False, str(ref))
+            spec.attribute("oiio:ColorSpace", image_io.SRGB_SPACE)
+        out = oiio.ImageOutput.create(str(ref))
+        assert out.open(str(ref), spec) and out.write_image(pixels) and out.close()
+        np.testing.assert_array_equal(read_image(tmp_path / name), read_image(ref))
+    assert _leftovers(tmp_path) == []
