@@ -2,6 +2,7 @@
 (``backend="opencl"``) or the float64 reference interpreter (``backend="interp"``)."""
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -18,6 +19,7 @@ from .compiler import Shader
 from .diagnostics import BeamslError
 from .fold import FoldError, fold
 from .inputs import UNCONFINED, FileAccess
+from .kernel import BLOCKS
 from .medium import Medium
 from .optimise import PASSES, RENDER_PASSES, Specialisation
 from .shader_kinds import KERNEL_MODELS
@@ -26,6 +28,14 @@ from .types import Type
 
 
 _F32_MAX = float(np.finfo(np.float32).max)
+LANE_COUNTS = tuple(BLOCKS)  # pixels a work-item shades: 1, 4, 8, 16
+# pixels per tile side: a tile is one work-group of tile^2 / lanes items, at most 256^2 / 16
+# = 4096 (PoCL's limit; GPUs allow fewer, which render_cl reports)
+TILE_SIZES = (4, 8, 16, 32, 64, 128, 256)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
 
 
 @dataclass
@@ -50,15 +60,26 @@ class RenderOptions:
     passes: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
-        if self.kernel not in KERNEL_MODELS:
-            raise BeamslError(f"unknown beam kernel '{self.kernel}' (choose from "
+        if not isinstance(self.kernel, str) or self.kernel not in KERNEL_MODELS:
+            raise BeamslError(f"unknown beam kernel {self.kernel!r} (choose from "
                               f"{', '.join(KERNEL_MODELS)})")
-        if self.lanes not in (1, 4, 8, 16):
-            raise BeamslError(f"lanes must be 1, 4, 8 or 16, got {self.lanes}")
-        if not (np.isfinite(self.cull_tolerance) and self.cull_tolerance >= 0):
-            raise BeamslError(f"cull_tolerance must be >= 0, got {self.cull_tolerance}")
-        if self.tile < self.lanes or self.tile % self.lanes:
-            raise BeamslError(f"tile ({self.tile}) must be a multiple of lanes ({self.lanes})")
+        if not _is_int(self.lanes) or self.lanes not in LANE_COUNTS:
+            raise BeamslError(f"'lanes' must be 1, 4, 8 or 16, got {self.lanes!r}")
+        if not _is_int(self.tile) or self.tile not in TILE_SIZES:
+            raise BeamslError(f"'tile' must be one of {', '.join(map(str, TILE_SIZES))}, "
+                              f"got {self.tile!r}")
+        self.lanes, self.tile = int(self.lanes), int(self.tile)
+        if self.tile % self.lanes:
+            raise BeamslError(f"'tile' must be a multiple of 'lanes' ({self.lanes}), "
+                              f"got {self.tile}")
+        for flag in ("binning", "specialise"):
+            if not isinstance(getattr(self, flag), (bool, np.bool_)):
+                raise BeamslError(f"'{flag}' must be true or false, got "
+                                  f"{getattr(self, flag)!r}")
+        c = self.cull_tolerance
+        if not (isinstance(c, (int, float, np.integer, np.floating)) and not isinstance(c, bool)
+                and 0 <= float(c) <= _F32_MAX):
+            raise BeamslError(f"'cull_tolerance' must be a finite number >= 0, got {c!r}")
         if self.passes is not None:
             unknown = sorted(set(self.passes) - set(RENDER_PASSES))
             if unknown:
@@ -106,7 +127,8 @@ def resolve_params(shader: Shader, given: Mapping[str, Any] | None) -> dict[str,
             import difflib
             close = difflib.get_close_matches(name, sorted(known), n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise BeamslError(f"shader '{shader.name}' has no parameter '{name}'{hint}")
+            raise BeamslError(f"params.{name}: shader '{shader.name}' has no parameter "
+                              f"'{name}'{hint}")
     values: dict[int, Any] = {}
     out: dict[str, Any] = {}
     for p in shader.decl.params:
@@ -126,43 +148,78 @@ def resolve_params(shader: Shader, given: Mapping[str, Any] | None) -> dict[str,
 
 
 def coerce_param(v: Any, t: Type, name: str) -> Any:
-    """A parameter value from Python/JSON/CLI data, checked against the declared type."""
+    """A parameter value from Python/JSON/CLI data, checked against the declared type.
+    Messages begin with ``params.NAME``."""
+    label = f"params.{name}: {t} parameter '{name}'"
     if t == Type.STRING:
         if not isinstance(v, str):
-            raise BeamslError(f"parameter '{name}' is a string, got {v!r}")
+            raise BeamslError(f"{label} is a string, got {_shown(v)}")
         return v
+    if isinstance(v, (bool, np.bool_)):
+        if t == Type.BOOL:
+            return np.bool_(v)
+        raise BeamslError(f"{label} needs a number, got {_shown(v)}")
     if isinstance(v, str):
-        try:
-            parts = [float(x) for x in v.replace(",", " ").split()]
-        except ValueError:
-            raise BeamslError(f"parameter '{name}' ({t}) got {v!r}, not a number") from None
+        parts = v.replace(",", " ").split()
         v = parts if len(parts) != 1 else parts[0]
-    try:
-        a = np.asarray(v, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise BeamslError(f"parameter '{name}' ({t}) got {v!r}, not a number") from None
-    if not np.all(np.isfinite(a)):
-        raise BeamslError(f"parameter '{name}' is not finite ({v!r})")
-    if np.any(np.abs(a) > _F32_MAX):
-        raise BeamslError(f"parameter '{name}' is outside the float32 range of the renderer "
-                          f"({v!r})")
+    items = list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v]
+    if isinstance(v, np.ndarray) and v.ndim > 1:
+        items = [v]  # refused below as not a number
+    a = np.array([_param_number(x, label) for x in items], dtype=np.float64)
     if t.is_triple:
         if a.size == 1:
             a = np.repeat(a, 3)
         if a.size != 3:
-            raise BeamslError(f"parameter '{name}' ({t}) needs 1 or 3 numbers, got {a.size}")
+            raise BeamslError(f"{label} needs 1 or 3 numbers, got {a.size}")
         return a.reshape(3, 1)
     if a.size != 1:
-        raise BeamslError(f"parameter '{name}' ({t}) needs one number, got {a.size}")
+        raise BeamslError(f"{label} needs one number, got {a.size}")
     if t == Type.INT:
         if a[0] != np.floor(a[0]):
-            raise BeamslError(f"parameter '{name}' is an int, got {a[0]}")
+            raise BeamslError(f"{label} is an int, got {a[0]}")
         if not -2.0 ** 31 <= a[0] < 2.0 ** 31:
-            raise BeamslError(f"parameter '{name}' is outside the int32 range, got {a[0]:.0f}")
+            raise BeamslError(f"{label} is outside the int32 range, got {a[0]:.0f}")
         return np.int64(a[0])
     if t == Type.BOOL:
         return np.bool_(a[0] != 0)
     return np.float64(a[0])
+
+
+def _param_number(x: Any, label: str) -> float:
+    """One component of a parameter value as a float within the float32 range."""
+    if isinstance(x, str):
+        try:
+            f = float(x)
+        except ValueError:
+            raise BeamslError(f"{label} got {_shown(x)}, not a number") from None
+        if math.isinf(f) and "inf" not in x.lower():  # digits past float64's range
+            raise BeamslError(f"{label} is outside the float32 range of the renderer "
+                              f"({_shown(x)})")
+    elif isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(
+            x, (bool, np.bool_)):
+        try:
+            f = float(x)
+        except OverflowError:  # an int past float64's range
+            raise BeamslError(f"{label} is outside the float32 range of the renderer "
+                              f"({_shown(x)})") from None
+    else:
+        raise BeamslError(f"{label} got {_shown(x)}, not a number")
+    if not math.isfinite(f):
+        raise BeamslError(f"{label} is not finite ({_shown(x)})")
+    if abs(f) > _F32_MAX:
+        raise BeamslError(f"{label} is outside the float32 range of the renderer "
+                          f"({_shown(x)})")
+    return f
+
+
+def _shown(v: Any) -> str:
+    """A value for a message: long numbers by their digit count, long text cut."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10 ** 20:
+        return f"a {len(str(abs(v)))}-digit number"
+    if isinstance(v, str) and len(v) > 40 and v.lstrip("+-").isdigit():
+        return f"a {len(v.lstrip('+-'))}-digit number"
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
