@@ -16,7 +16,7 @@ from .binning import beam_wedges
 from .diagnostics import BeamslError
 from .kernel import BEAM_ROWS, KernelSource
 from .medium import Medium
-from .render import (BoundTexture, RenderOptions, RenderResult, progress, render_passes,
+from .render import (BoundTexture, Progress, RenderOptions, RenderResult, render_passes,
                      scene_globals, specialisation)
 from .shader_kinds import KERNEL_MODELS
 from .texture import TextureSet
@@ -231,13 +231,14 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     slice_tiles = max(1, min(ntiles, 256))
     t_r = time.perf_counter()
     done = 0
-    while done < ntiles:
-        count = min(slice_tiles, ntiles - done)
-        kern.set_arg(4, np.int32(done))
-        cl.enqueue_nd_range_kernel(queue, kern, (count * per_tile,), local)
-        queue.finish()
-        done += count
-        progress(done, ntiles, t_r, options.progress and time.perf_counter() - t0 > 1.0)
+    with Progress(ntiles, options.progress) as bar:
+        while done < ntiles:
+            count = min(slice_tiles, ntiles - done)
+            kern.set_arg(4, np.int32(done))
+            cl.enqueue_nd_range_kernel(queue, kern, (count * per_tile,), local)
+            queue.finish()
+            done += count
+            bar.update(done)
     cl.enqueue_copy(queue, out, out_buf)
     queue.finish()
     t_render = time.perf_counter() - t_r

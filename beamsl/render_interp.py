@@ -13,7 +13,7 @@ from .compiler import Shader
 from .geometry import beam_samples
 from .interp import Interpreter
 from .medium import Medium
-from .render import BoundTexture, RenderOptions, RenderResult, progress, scene_globals
+from .render import BoundTexture, Progress, RenderOptions, RenderResult, scene_globals
 
 PAIRS_PER_CHUNK = 1_000_000
 
@@ -33,20 +33,20 @@ def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     out = np.zeros((npix, 3), dtype=np.float64)
     step = max(1, PAIRS_PER_CHUNK // max(nseg, 1))
     hits = 0
-    for p0 in range(0, npix if nseg else 0, step):
-        p1 = min(npix, p0 + step)
-        smp = beam_samples(dirs[p0:p1, None, :], tmax[p0:p1, None], seg.start[None],
-                           seg.direction[None], seg.length[None], seg.radius[None],
-                           kernel=options.kernel)
-        pi, si = np.nonzero(smp["hit"])
-        if pi.size == 0:
-            continue
-        hits += pi.size
-        at = {k: smp[k][pi, si] for k in (*SAMPLE_NAMES, "v", "p")}
-        env = sample_env(scene, at, dirs[p0 + pi], seg, si, cam, attrs)
-        res = interp.run(env, pi.size)["contribution"]
-        np.add.at(out, p0 + pi, res.T)
-        progress(p1, npix, t0, options.progress and time.perf_counter() - t0 > 1.0)
+    with Progress(npix if nseg else 0, options.progress, unit="px") as bar:
+        for p0 in range(0, npix if nseg else 0, step):
+            p1 = min(npix, p0 + step)
+            smp = beam_samples(dirs[p0:p1, None, :], tmax[p0:p1, None], seg.start[None],
+                               seg.direction[None], seg.length[None], seg.radius[None],
+                               kernel=options.kernel)
+            pi, si = np.nonzero(smp["hit"])
+            if pi.size:
+                hits += pi.size
+                at = {k: smp[k][pi, si] for k in (*SAMPLE_NAMES, "v", "p")}
+                env = sample_env(scene, at, dirs[p0 + pi], seg, si, cam, attrs)
+                res = interp.run(env, pi.size)["contribution"]
+                np.add.at(out, p0 + pi, res.T)
+            bar.update(p1)
     image = out.reshape(camera.height, camera.width, 3)
     stats = {"backend": "interp", "segments": nseg, "pairs": hits,
              "total_s": time.perf_counter() - t0}
