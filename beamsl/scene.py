@@ -19,7 +19,7 @@ import numpy as np
 from jsonschema.exceptions import best_match
 
 from .beams import Beams, load_beams
-from .budget import BYTES_PER_BEAM, check_allocation
+from .budget import BYTES_PER_BEAM, BYTES_PER_PIXEL, check_allocation
 from .camera import Camera, check_image_size
 from .compiler import Shader, compile
 from .diagnostics import BeamslError
@@ -64,6 +64,10 @@ class Scene:
         opts = self.options
         if overrides:
             opts = RenderOptions(**{**vars(self.options), **overrides})
+        if backend in BYTES_PER_PIXEL:  # the interpreter needs ~5x the kernel's memory
+            check_image_size(self.camera.width, self.camera.height, backend,
+                             self.camera.depth is not None, self.path,
+                             "camera.width x camera.height")
         return render(self.shader, self.beams, self.camera, self.medium, self.params,
                       self.textures, opts, backend, access=self.access,
                       base_dir=self.base_dir)

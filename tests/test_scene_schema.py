@@ -219,7 +219,15 @@ def test_size_beyond_memory_is_refused_before_allocating(scene_dir: Path,
     assert err.message == ("camera.width x camera.height: rendering a 30000 x 30000 image "
                            "needs ~46.9 GiB of memory; the machine has 24 GiB (from the "
                            "overrides)")
-    assert load_scene(path, {"size": (300, 200)}).camera.width == 300
+    scene = load_scene(path, {"size": (3000, 3000)})
+    assert (scene.camera.width, scene.camera.height) == (3000, 3000)
+    # the interpreter needs ~288 bytes a pixel: 3000^2 of them pass for the kernel only
+    monkeypatch.setattr(budget, "physical_memory", lambda: 1 * GiB)
+    with pytest.raises(BeamslError) as info:
+        scene.render("interp")
+    assert info.value.where == str(path)
+    assert info.value.message == ("camera.width x camera.height: rendering a 3000 x 3000 "
+                                  "image needs ~2.41 GiB of memory; the machine has 1 GiB")
 
 
 def test_python_api_gets_the_same_memory_errors() -> None:
