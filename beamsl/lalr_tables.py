@@ -5,7 +5,6 @@ it its own tokens, so the lark lexer is a placeholder.
 """
 from __future__ import annotations
 
-import os
 from typing import Any, Iterable, Sequence
 
 from lark import Lark
@@ -13,7 +12,7 @@ from lark.lexer import Lexer
 from lark.parsers.lalr_analysis import Shift
 
 from .ast_builder import AstBuilder
-from .paths import GRAMMAR_DIR
+from .paths import GRAMMAR_DIR, cache_subdir
 
 
 class _TokenListLexer(Lexer):
@@ -77,13 +76,10 @@ _LARK: tuple[Lark, LalrTables] | None = None
 
 
 def _cache_file() -> str | None:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    folder = os.path.join(base, "beamsl")
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError:
-        return None
-    return os.path.join(folder, "grammar-lalr.cache")
+    # lark checks the grammar's and its own version's hash on load and rebuilds on any
+    # mismatch or unreadable (say half-written) file
+    folder = cache_subdir()
+    return str(folder / "grammar-lalr.cache") if folder is not None else None
 
 
 def grammar() -> Lark:

@@ -4,7 +4,6 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -16,6 +15,8 @@ from .binning import beam_wedges
 from .diagnostics import BeamslError
 from .kernel import BEAM_ROWS, KernelSource
 from .medium import Medium
+from .paths import cache_subdir
+from . import pocl_cache
 from .render import (BoundTexture, Progress, RenderOptions, RenderResult, render_passes,
                      scene_globals, specialisation)
 from .shader_kinds import KERNEL_MODELS
@@ -26,20 +27,23 @@ _PROGRAMS: dict[str, Any] = {}
 BUILD_OPTIONS: list[str] = []
 
 
-def cache_dir() -> Path:
-    """beamsl's cache directory (XDG), where PoCL keeps compiled kernels."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "beamsl"
+_POCL_CACHE_SET_UP = False
 
 
 def _setup_pocl_cache() -> None:
-    if "POCL_CACHE_DIR" not in os.environ:
-        d = cache_dir() / "pocl"
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            os.environ["POCL_CACHE_DIR"] = str(d)
-        except OSError:
-            pass
+    """Before PoCL starts: point it at ``cache_dir()/pocl`` (unless $POCL_CACHE_DIR names a
+    cache of the user's own, left alone) and tidy that (beamsl.pocl_cache), once."""
+    global _POCL_CACHE_SET_UP
+    if _POCL_CACHE_SET_UP:
+        return
+    _POCL_CACHE_SET_UP = True
+    if "POCL_CACHE_DIR" in os.environ:
+        return
+    folder = cache_subdir("pocl")
+    if folder is not None:
+        os.environ["POCL_CACHE_DIR"] = str(folder)
+        pocl_cache.tidy(folder)
+        pocl_cache.remove_markers_at_exit(folder)
 
 
 def get_context(device: str | None = None) -> Any:
