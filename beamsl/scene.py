@@ -30,7 +30,7 @@ from .scene_schema import SCENE_SCHEMA, SPOT_GENERATOR, describe, validator
 
 MAX_NESTING = 32       # levels of objects and lists; the schema needs at most 4
 _LONG_INT_DIGITS = 40  # longer integer literals are refused without being converted
-OVERRIDE_KEYS = ("shader", "defines", "params", "render", "size")
+OVERRIDE_KEYS = ("shader", "defines", "params", "render", "size", "origin")
 _PROPS = SCENE_SCHEMA["properties"]
 _KEYS: dict[str, Collection[str]] = {
     "camera": _PROPS["camera"]["properties"],
@@ -230,14 +230,23 @@ def _schema_message(err: Any) -> tuple[str, str]:
     return path, f"{path}: must be {describe(err.schema)}, got {_shown(err.instance)}{hint}"
 
 
-def _from_override(path: str, overridden: Collection[str]) -> str:
-    for o in overridden:
+def _from_override(path: str, overridden: Mapping[str, str]) -> str:
+    """`` (from --param)``-style words when ``path`` was set by an override."""
+    for o, label in overridden.items():
         if path == o or path.startswith((o + ".", o + "[")):
-            return " (from the overrides)"
+            return f" (from {label})"
     return ""
 
 
-def validate_scene(data: Any, where: str, overridden: Collection[str] = ()) -> None:
+def validate_scene(data: Any, where: str = "<scene>") -> None:
+    """Check scene data (as parsed from JSON, or built in Python) against the schema
+    without building anything; a BeamslError names ``where`` and the key at fault."""
+    if not isinstance(data, Mapping):
+        raise BeamslError("a scene is one JSON object", where)
+    _validate(_plain(data, "", where), where)
+
+
+def _validate(data: Any, where: str, overridden: Mapping[str, str] = {}) -> None:
     """Check plain scene data against the schema; the most relevant error is raised."""
     err = best_match(validator().iter_errors(data))
     if err is not None:
@@ -246,7 +255,7 @@ def validate_scene(data: Any, where: str, overridden: Collection[str] = ()) -> N
 
 
 @contextmanager
-def _at(section: str, where: str, overridden: Collection[str] = ()) -> Iterator[None]:
+def _at(section: str, where: str, overridden: Mapping[str, str] = {}) -> Iterator[None]:
     """Give a component's BeamslError (Camera, Medium, the spot generator, RenderOptions)
     the scene file as ``where`` and the key path at the start of its message: a message
     that begins with one of the section's keys in quotes (``'look_at' must ...``) names
@@ -269,23 +278,33 @@ def _at(section: str, where: str, overridden: Collection[str] = ()) -> Iterator[
 # -- overrides -----------------------------------------------------------------------------
 
 def _apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any] | None,
-                     where: str) -> tuple[dict[str, Any], set[str], Any]:
-    """``data`` with ``overrides`` merged in, the key paths they set, and the shader given
-    by an override (a path relative to the working folder) or None."""
+                     where: str) -> tuple[dict[str, Any], dict[str, str], Any]:
+    """``data`` with ``overrides`` merged in, the key paths they set (with the words that
+    say where each came from), and the shader given by an override (a path relative to the
+    working folder) or None.  ``overrides["origin"]`` names the source of an override, by
+    section (``"params": "--param"``) or key (``"render.lanes": "--lanes"``)."""
     ov = dict(overrides or {})
     unknown = sorted(set(ov) - set(OVERRIDE_KEYS))
     if unknown:
         raise BeamslError(f"unknown override '{unknown[0]}' (known: "
                           f"{', '.join(OVERRIDE_KEYS)})", where)
+    origin = ov.get("origin") or {}
+    if not isinstance(origin, Mapping):
+        raise BeamslError("the 'origin' override must map sections to words", where)
+
+    def label(*names: str) -> str:
+        return str(next((origin[n] for n in names if n in origin), "the overrides"))
+
     data = dict(data)
-    overridden: set[str] = set()
+    overridden: dict[str, str] = {}
     for section in ("defines", "params", "render"):
         values = ov.get(section) or {}
         if not isinstance(values, Mapping):
             raise BeamslError(f"the '{section}' override must be a mapping", where)
         if values and isinstance(data.get(section, {}), Mapping):
             data[section] = {**data.get(section, {}), **_plain(values, section, where)}
-            overridden |= {_join(section, k) for k in values}
+            overridden |= {_join(section, k): label(f"{section}.{k}", section)
+                           for k in values}
     if ov.get("size") is not None:
         size = _plain(ov["size"], "size", where)
         if not (isinstance(size, list) and len(size) == 2):
@@ -293,14 +312,14 @@ def _apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any] | None,
                               f"{_shown(size)}", where)
         if isinstance(data.get("camera"), Mapping):
             data["camera"] = {**data["camera"], "width": size[0], "height": size[1]}
-            overridden |= {"camera.width", "camera.height"}
+            overridden |= {"camera.width": label("size"), "camera.height": label("size")}
     shader = ov.get("shader") or None
     if shader is not None:
         if not isinstance(shader, (str, Path)):
             raise BeamslError(f"the 'shader' override must be a path, got {_shown(shader)}",
                               where)
         data["shader"] = str(shader)
-        overridden.add("shader")
+        overridden["shader"] = label("shader")
     return data, overridden, shader
 
 
@@ -316,8 +335,8 @@ def _file(ref: str, key: str, base: Path, access: FileAccess, where: str,
         ok = False
     if not ok:
         kind = "folder" if folder else "file"
-        raise BeamslError(f"{key}: {kind} {shown_path(ref)} not found (relative to "
-                          f"{shown_path(base)})", where)
+        rel = "" if Path(ref).is_absolute() else f" (relative to {shown_path(base)})"
+        raise BeamslError(f"{key}: {kind} {shown_path(ref)} not found{rel}", where)
     return p
 
 
@@ -325,8 +344,9 @@ def load_scene(path: str | Path, overrides: Mapping[str, Any] | None = None, *,
                access: FileAccess = UNCONFINED) -> Scene:
     """Read and validate a scene file (at most MAX_SCENE_BYTES).  Errors name the file,
     line/column for JSON syntax, and the key at fault.  ``overrides`` (``shader``,
-    ``defines``, ``params``, ``render``, ``size``) replace the file's values; ``access``
-    says which files the scene may name (beamsl.inputs)."""
+    ``defines``, ``params``, ``render``, ``size``; ``origin`` words their source in
+    errors) replace the file's values; ``access`` says which files the scene may name
+    (beamsl.inputs)."""
     p = Path(path)
     where = str(p)
     access.check(p, "scene file", where)
@@ -352,7 +372,7 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
         raise BeamslError("a scene is one JSON object", where)
     original = _plain(data, "", where)
     d, overridden, shader_override = _apply_overrides(original, overrides, where)
-    validate_scene(d, where, overridden)
+    _validate(d, where, overridden)
 
     if shader_override is not None:
         shader_path = access.check(Path(shader_override), "shader", where)
@@ -397,7 +417,7 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
 
 
 def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
-            access: FileAccess, where: str, overridden: Collection[str]) -> Camera:
+            access: FileAccess, where: str, overridden: Mapping[str, str]) -> Camera:
     kw = {k: cam[k] for k in ("position", "look_at", "up", "fov", "width", "height",
                               "matrix") if k in cam}
     size = (kw.get("width", 640), kw.get("height", 480))

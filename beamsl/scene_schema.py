@@ -204,7 +204,8 @@ SCENE_SCHEMA: dict[str, Any] = {
                        "then": {"items": BEAM_SOURCE, "minItems": 1, "maxItems": MAX_LIST}}],
         },
         "textures": {
-            "type": "object", "propertyNames": {"minLength": 1, "maxLength": MAX_TEXT},
+            "type": "object",
+            "propertyNames": {"minLength": 1, "maxLength": MAX_TEXT, "format": "text"},
             "additionalProperties": TEXTURE,
             "description": "texture name to image file, or `{file, wrap}`"},
         "render": {

@@ -365,6 +365,16 @@ def test_python_data_and_overrides(scene_dir: Path) -> None:
     scene = scene_from_dict(data, scene_dir, "mine", {"render": {"lanes": 8},
                                                       "size": (24, 16)})
     assert (scene.camera.width, scene.camera.height, scene.options.lanes) == (24, 16, 8)
+    origin = {"params": "--param", "render.lanes": "--lanes", "size": "--size"}
+    for ov, start, end in [({"params": {"gain": "x"}}, "params.gain: shader 'physical' has "
+                            "no parameter 'gain'", " (from --param)"),
+                           ({"render": {"lanes": 5}}, "render.lanes:", " (from --lanes)"),
+                           ({"render": {"tile": 5}}, "render.tile:", " (from the overrides)"),
+                           ({"size": (0, 10)}, "camera.width:", " (from --size)")]:
+        with pytest.raises(BeamslError) as info:
+            scene_from_dict(data, scene_dir, "mine", {**ov, "origin": origin})
+        assert info.value.message.startswith(start) and info.value.message.endswith(end), \
+            info.value.message
     with pytest.raises(BeamslError, match="unknown override 'sizes'"):
         scene_from_dict(data, scene_dir, "mine", {"sizes": (1, 1)})
     data["camera"]["fov"] = np.float64(np.nan)
