@@ -25,6 +25,7 @@ from .texture import TextureSet
 _CONTEXTS: dict[str, Any] = {}
 _PROGRAMS: dict[str, Any] = {}
 BUILD_OPTIONS: list[str] = []
+SLICE_S = 0.5  # seconds of rendering per kernel launch (the longest wait for Ctrl-C)
 
 
 _POCL_CACHE_SET_UP = False
@@ -231,17 +232,28 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
     kern.set_args(*args)
     ntiles = tiles_x * tiles_y
     local = (per_tile,)
-    # launch in slices so a progress bar can move and no launch runs for minutes
-    slice_tiles = max(1, min(ntiles, 256))
+    # launch in slices of about SLICE_S seconds, so that the progress bar moves and a
+    # signal (Ctrl-C, SIGTERM) is acted on promptly: Python runs its handlers only
+    # between launches.  A tile costs its beam count plus one; the rate is measured as
+    # the render goes, not on the first slice, which also builds the kernel for its
+    # work-group size.
+    cost = np.cumsum(np.diff(offsets).astype(np.float64) + 1.0)
+    min_tiles = 4 * max(1, int(ctx.devices[0].max_compute_units))
+    rate = 0.0
     t_r = time.perf_counter()
     done = 0
     with Progress(ntiles, options.progress) as bar:
         while done < ntiles:
-            count = min(slice_tiles, ntiles - done)
+            before = cost[done - 1] if done else 0.0
+            end = int(np.searchsorted(cost, before + rate * SLICE_S, side="right"))
+            end = min(ntiles, max(end, done + (min_tiles if rate else max(min_tiles, 64))))
             kern.set_arg(4, np.int32(done))
-            cl.enqueue_nd_range_kernel(queue, kern, (count * per_tile,), local)
+            t_s = time.perf_counter()
+            cl.enqueue_nd_range_kernel(queue, kern, ((end - done) * per_tile,), local)
             queue.finish()
-            done += count
+            if done:
+                rate = (cost[end - 1] - before) / max(time.perf_counter() - t_s, 1e-4)
+            done = end
             bar.update(done)
     cl.enqueue_copy(queue, out, out_buf)
     queue.finish()
