@@ -26,9 +26,11 @@ from .diagnostics import BeamslError
 from .inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited, shown_path
 from .medium import Medium
 from .render import RenderOptions, RenderResult, render, resolve_params
-from .scene_schema import SCENE_SCHEMA, SPOT_GENERATOR, describe, validator
+from .scene_schema import MAX_LIST, SCENE_SCHEMA, SPOT_GENERATOR, describe, validator
 
 MAX_NESTING = 32       # levels of objects and lists; the schema needs at most 4
+MAX_ENTRIES = MAX_LIST  # keys of one object, entries of one list
+MAX_VALUES = 20_000    # values in a whole scene (a scene has tens)
 _LONG_INT_DIGITS = 40  # longer integer literals are refused without being converted
 OVERRIDE_KEYS = ("shader", "defines", "params", "render", "size", "origin")
 _PROPS = SCENE_SCHEMA["properties"]
@@ -153,32 +155,48 @@ def _join(path: str, name: str | int) -> str:
     return f"{path}.{_key(name)}" if path else _key(name)
 
 
-def _plain(value: Any, path: str, where: str, depth: int = 0) -> Any:
+def _plain(value: Any, path: str, where: str) -> Any:
     """``value`` as JSON-like data (tuples and arrays as lists, NumPy scalars as Python
-    ones), refusing keys given twice and nesting deeper than MAX_NESTING."""
-    if depth > MAX_NESTING:
-        raise BeamslError(f"{path}: nested more than {MAX_NESTING} levels deep", where)
-    if isinstance(value, Mapping):
-        dup = getattr(value, "duplicate", None)
-        if dup is not None:
-            raise BeamslError(f"{_join(path, dup)}: given twice", where)
-        out: dict[str, Any] = {}
-        for k, v in value.items():
-            if not isinstance(k, str):
-                raise BeamslError(f"{path or 'the scene'}: keys must be strings, got "
-                                  f"{k!r}", where)
-            out[k] = _plain(v, _join(path, k), where, depth + 1)
-        return out
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, (list, tuple)):
-        return [_plain(v, _join(path, i), where, depth + 1) for i, v in enumerate(value)]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, int) and not isinstance(value, bool) and \
-            abs(value) >= 10 ** _LONG_INT_DIGITS:
-        return _LongInt(str(value))
-    return value
+    ones), refusing keys given twice, nesting deeper than MAX_NESTING, objects and lists of
+    more than MAX_ENTRIES entries and more than MAX_VALUES values in all (which keep the
+    schema's checks to about a second)."""
+    left = [MAX_VALUES]
+
+    def plain(value: Any, path: str, depth: int) -> Any:
+        left[0] -= 1
+        if left[0] < 0:
+            raise BeamslError(f"{path or 'the scene'}: the scene holds more than "
+                              f"{MAX_VALUES} values", where)
+        if depth > MAX_NESTING:
+            raise BeamslError(f"{path}: nested more than {MAX_NESTING} levels deep", where)
+        n = value.size if isinstance(value, np.ndarray) else len(value) \
+            if isinstance(value, (Mapping, list, tuple)) else 0
+        if n > MAX_ENTRIES:
+            raise BeamslError(f"{path or 'the scene'}: {n} entries; the limit is "
+                              f"{MAX_ENTRIES}", where)
+        if isinstance(value, Mapping):
+            dup = getattr(value, "duplicate", None)
+            if dup is not None:
+                raise BeamslError(f"{_join(path, dup)}: given twice", where)
+            out: dict[str, Any] = {}
+            for k, v in value.items():
+                if not isinstance(k, str):
+                    raise BeamslError(f"{path or 'the scene'}: keys must be strings, got "
+                                      f"{k!r}", where)
+                out[k] = plain(v, _join(path, k), depth + 1)
+            return out
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        if isinstance(value, (list, tuple)):
+            return [plain(v, _join(path, i), depth + 1) for i, v in enumerate(value)]
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, int) and not isinstance(value, bool) and \
+                abs(value) >= 10 ** _LONG_INT_DIGITS:
+            return _LongInt(str(value))
+        return value
+
+    return plain(value, path, 0)
 
 
 # -- schema errors -------------------------------------------------------------------------

@@ -7,6 +7,7 @@ derived wording of what a value must be; ``description`` says what a key means.
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import numbers
@@ -28,7 +29,7 @@ MAX_BEAMS = 2 ** 31 - 1      # beam indices and ids are int32 on the device
 MAX_SEED = 2 ** 63 - 1
 MAX_PATH = 4096
 MAX_TEXT = 4096
-MAX_LIST = 4096              # entries of 'beams' and 'include'
+MAX_LIST = 1024              # entries of 'beams' and 'include'
 IDENT = "^[A-Za-z_][A-Za-z0-9_]{0,127}$"
 
 
@@ -281,6 +282,7 @@ FORMAT_WORDS = {
 SceneValidator = jsonschema.validators.extend(Draft202012Validator, type_checker=_TYPES)
 
 
+@functools.lru_cache(maxsize=1)
 def validator() -> Any:
     """A validator of SCENE_SCHEMA with beamsl's number and format rules."""
     return SceneValidator(SCENE_SCHEMA, format_checker=_FORMATS)

@@ -148,6 +148,11 @@ BAD: list[tuple[str, Any, dict | None, str, str]] = [
      "shader:", "given twice"),
     ("deep-params", Raw('"output"', '"params": {"gain": ' + "[" * 40 + "]" * 40 +
                         '}, "output"'), None, "params.gain", "nested more than 32 levels deep"),
+    # sizes that would keep the schema busy for minutes (2M list entries took 78 s)
+    ("long-list", _set("camera.position", [0] * 5000), None, "camera.position:",
+     "5000 entries; the limit is 1024"),
+    ("many-values", lambda d: d.__setitem__("beams", [d["beams"]] * 1000), None, "beams[",
+     "the scene holds more than 20000 values"),
     # checks across keys, after the schema: still the scene file and the key
     ("tile-not-multiple", _set("render", {"lanes": 16, "tile": 8}), None, "render.tile:",
      "must be a multiple of 'lanes' (16), got 8"),
