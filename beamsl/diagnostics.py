@@ -134,18 +134,6 @@ class DiagnosticSink:
         return sorted(self.items, key=key)
 
 
-class CompileError(Exception):
-    """Raised by the front end when a program has errors; carries the diagnostics."""
-
-    def __init__(self, diagnostics: list[Diagnostic], sources: SourceCache | None = None):
-        self.diagnostics = diagnostics
-        self.sources = sources
-        super().__init__(self.format())
-
-    def format(self) -> str:
-        return "\n".join(format_diagnostic(d, self.sources) for d in self.diagnostics)
-
-
 class BeamslError(Exception):
     """A user-facing error outside shader source (scene files, beams, images, options).
 
@@ -157,3 +145,39 @@ class BeamslError(Exception):
         self.message = message
         self.where = where
         super().__init__(f"{where}: {message}" if where else message)
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.message, self.where))
+
+
+class CompileError(BeamslError):
+    """Raised by the front end when a program has errors; carries the diagnostics.
+
+    As a BeamslError, its ``where`` (``file:line:col``) and ``message`` are the first
+    error's, so a handler of any BeamslError can report it on one line; ``str()`` and
+    :meth:`format` give every diagnostic with its source line and caret.
+    """
+
+    def __init__(self, diagnostics: list[Diagnostic], sources: SourceCache | None = None):
+        self.diagnostics = diagnostics
+        self.sources = sources
+        errors = [d for d in diagnostics if d.severity == "error"] or diagnostics
+        if errors:
+            first = errors[0]
+            more = len(errors) - 1
+            message = first.message + (f" (and {more} more error{'s' * (more > 1)})"
+                                       if more else "")
+            span = first.span
+            where = None if span is None else str(span) if span.line > 0 else span.file
+        else:
+            message, where = "the shader has errors", None
+        super().__init__(message, where)
+
+    def __str__(self) -> str:
+        return self.format()
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.diagnostics, self.sources))
+
+    def format(self) -> str:
+        return "\n".join(format_diagnostic(d, self.sources) for d in self.diagnostics)
