@@ -95,6 +95,7 @@ class Probe:
     run: Callable[[], str | None]    # drives beamsl; returns a note or raises
     whole_file: bool = False         # the file is broken as a whole: no key to name
     call: str = ""                   # the call, for people reading a report
+    main: str = ""                   # the path of the input file itself
 
 
 @dataclass
@@ -156,6 +157,11 @@ def location_problem(text: str, probe: Probe) -> str | None:
     if not any(p and p in text for p in probe.places):
         return f"refusal names no input file [{message_shape(text)}]"
     if probe.whole_file or _LINECOL.search(text) or any(_word_in(k, text) for k in probe.keys):
+        return None
+    # a file the input refers to (a shader, texture, beam file or output named by its path)
+    # is at fault as a whole: missing, unreadable, of the wrong kind
+    head = text.split(": ", 1)[0]
+    if head.startswith("/") and head != probe.main:
         return None
     return f"refusal names no key or line [{message_shape(text)}]"
 
@@ -622,13 +628,7 @@ def mutate_source(rng: random.Random, text: str, notes: list[str]) -> str:
         elif op in ("statement", "loop", "typed"):
             stmt = gen.statement() if op == "statement" else TypedGen(rng).statement() \
                 if op == "typed" else f"{gen.loop_header()} {{ {rng.choice(v['output'])} *= 0.5; }}"
-            joined = "".join(toks)
-            m = re.search(r"\bshader\b[^{]*\{", joined)
-            if m:
-                at = m.end() if rng.random() < 0.5 else max(joined.rfind("}"), m.end())
-            else:
-                at = rng.randint(0, len(joined))
-            text = joined[:at] + "\n    " + stmt + "\n" + joined[at:]
+            text = insert_statement("".join(toks), stmt, rng)
             continue
         text = "".join(toks)
     return text
@@ -745,11 +745,47 @@ def place(folder: Path, name: str) -> Path:
     return path
 
 
-def gen_shader(cid: CaseId, folder: Path, opencl: bool = False) -> Probe:
+def _literals(text: str) -> set[str]:
+    """String literals of shader source: files it may name (includes, textures)."""
+    return {m for m in re.findall(r'"([^"\n]{1,200})"', text) if len(m) > 1} | \
+        {m for m in re.findall(r"<([^>\n]{1,200})>", text) if len(m) > 1}
+
+
+def extreme_loop(rng: random.Random) -> str:
+    """A counted loop near the int range's ends, where a counter that overflows in C would
+    make the kernel run for ever while the checker counts a few trips."""
+    top, bottom = "2147483647", "(-2147483647 - 1)"
+    a, op, b, step = rng.choice([
+        ("2147483640", "<", top, "i += 100"), ("2147483640", "<=", top, "i += 3"),
+        ("2147483600", "!=", top, "i++"), ("0", "<", top, "i += 1073741824"),
+        ("-2147483640", ">", bottom, "i -= 100"), ("-2147483640", ">=", bottom, "i--"),
+        ("0", ">", bottom, "i -= 1073741824"), ("2147483646", "<=", top, "i++"),
+        ("1", "<", "2147483000", "i += 2147483000"), ("10", ">=", "-2147483600", "i -= 2147483600"),
+    ])
+    return f"for (int i = {a}; i {op} {b}; {step}) {{ ft *= 0.5; }}"
+
+
+def insert_statement(text: str, stmt: str, rng: random.Random) -> str:
+    """``text`` with ``stmt`` at the start or end of the shader's body."""
+    m = re.search(r"\bshader\b[^{]*\{", text)
+    if m:
+        at = m.end() if rng.random() < 0.5 else max(text.rfind("}"), m.end())
+    else:
+        at = rng.randint(0, len(text))
+    return text[:at] + "\n    " + stmt + "\n" + text[at:]
+
+
+def gen_shader(cid: CaseId, folder: Path, opencl: bool = False, loop: bool = False) -> Probe:
     rng = cid.rng()
     name, text = pick_source(rng)
     notes = [f"from {name}"]
-    text = mutate_source(rng, text, notes)
+    if loop:   # a valid shader with one extreme loop, rendered through OpenCL
+        name, text = rng.choice([c[:2] for c in _corpus() if c[2]])
+        notes = [f"from {name}", "extreme loop"]
+        text = insert_statement(text, extreme_loop(rng), rng)
+        opencl = True
+    else:
+        text = mutate_source(rng, text, notes)
     mode = rng.choices(["text", "file", "named"], [55, 30, 15])[0]
     places = {"<string>"}
     call = "beamsl.compile(text)"
@@ -782,7 +818,8 @@ def gen_shader(cid: CaseId, folder: Path, opencl: bool = False) -> Probe:
         notes.append(f"filename {fname!r}")
     (folder / "input.txt").write_bytes(text.encode("utf-8", "surrogatepass"))
     # a texture the shader names is a file a refusal may name
-    places |= {m for m in re.findall(r'"([^"\n]{1,200})"', text) if len(m) > 1}
+    literals = _literals(text)
+    places |= literals
 
     def run() -> str:
         sh = beamsl.compile(source, **kw)
@@ -796,7 +833,8 @@ def gen_shader(cid: CaseId, folder: Path, opencl: bool = False) -> Probe:
                               f"name {sorted(places)[-1]!r}")
         return _tiny_render(sh, backend="opencl" if opencl else "interp")
 
-    return Probe(notes, places, set(), run, call=call)
+    return Probe(notes, places, literals, run, call=call,
+                 main=str(source) if mode == "file" else "")
 
 
 # --- scene files -------------------------------------------------------------------------
@@ -864,8 +902,9 @@ def _plausible(rng: random.Random, old: Any) -> Any:
     if isinstance(old, bool):
         return not old
     if isinstance(old, (int, float)):
-        return rng.choice([0, 1, 2, 0.5, 1e-6, 1e-30, 0.999, -0.999, 179.9, 90, 1e3, 3, 64,
-                           old * 2, -old, old + 1e-7])
+        near = [old * 2, -old, old + 1e-7] if abs(old) < 1e300 else [old]
+        return rng.choice([0, 1, 2, 0.5, 1e-6, 1e-30, 0.999, -0.999, 179.9, 90, 1e3, 3, 64]
+                          + near)
     if isinstance(old, list):
         return [_plausible(rng, x) for x in old]
     if isinstance(old, str):
@@ -1054,9 +1093,10 @@ def gen_scene(cid: CaseId, folder: Path, opencl: bool = False) -> Probe:
     # files the scene names may be where a refusal points (the shader, textures, beams)
     places |= {f.name for f in folder.iterdir()} - {"input.txt"}
     places |= {p for p in PATH_TRICKS if len(p) > 2} | {"etc/passwd"}
+    places.add(str(folder))   # any file in the scene's folder
     keys = mutated | _key_names(doc if isinstance(doc, (dict, list)) else {})
     return Probe(notes, places, keys, lambda: _scene_run(path, opencl), whole,
-                 call=f"beamsl.load_scene({str(path)!r}).render('interp')")
+                 call=f"beamsl.load_scene({str(path)!r}).render('interp')", main=str(path))
 
 
 # --- beam files --------------------------------------------------------------------------
@@ -1228,8 +1268,9 @@ def gen_beams(cid: CaseId, folder: Path, opencl: bool = False) -> Probe:
     path = place(folder, name)
     path.write_bytes(data)
     keys |= set(arrays) | {"beam", "curve"}
+    keys |= {re.sub(r"^(curve_)?attr_", "", k) for k in keys}   # attributes by their names
     return Probe(notes, {str(path), name}, keys, lambda: _beams_run(path, opencl), whole,
-                 call=f"beamsl.load_beams({str(path)!r})")
+                 call=f"beamsl.load_beams({str(path)!r})", main=str(path))
 
 
 # --- the command line --------------------------------------------------------------------
@@ -1314,7 +1355,7 @@ def judge_cli(rc: int | None, stdout: str, stderr: str, probe: Probe) -> str:
             if p and "\n" in p:
                 stderr = stderr.replace(p, "<place>")
         probe.places.add("<place>")
-        errors = [ln for ln in stderr.splitlines() if re.search(r"\berror(\[\w+\])?:", ln)]
+        errors = [ln for ln in stderr.split("\n") if re.search(r"\berror(\[\w+\])?:", ln)]
         if not errors:
             raise Finding("exit 1 without an error line", _clip(text))
         for ln in errors:
@@ -1357,7 +1398,8 @@ def gen_cli(cid: CaseId, folder: Path, opencl: bool = False, subprocess_run: boo
         path.write_bytes(data)
         target = str(path)
         base = []
-        probe.places |= {fname, target}
+        # the file itself, and files it names (#include, textures) are places
+        probe.places |= {fname, target} | _literals(text)
     for _ in range(rng.choice([0, 1, 1, 2, 3])):
         f = rng.choice(_flag_pool(command))
         f = [x if not x.startswith(("out.", "missing/", "a*/")) else str(folder / x) for x in f]
@@ -1389,8 +1431,9 @@ def gen_cli(cid: CaseId, folder: Path, opencl: bool = False, subprocess_run: boo
             raise exc
         return judge_cli(rc, out, err, final)
 
-    final = Probe(notes, places, probe.keys, run, probe.whole_file,
-                  call=("beamslc " if subprocess_run else "beamsl.cli.main ") + repr(argv))
+    final = Probe(notes, places | {str(folder)}, probe.keys, run, probe.whole_file,
+                  call=("beamslc " if subprocess_run else "beamsl.cli.main ") + repr(argv),
+                  main=target)
     return final
 
 
@@ -1443,6 +1486,7 @@ def cli_subprocess(cid: CaseId, folder: Path) -> Probe:
 for _k in ("shader", "scene", "beams", "cli"):
     GENERATORS[_k + "+cl"] = with_opencl(_k)
 GENERATORS["cli+proc"] = cli_subprocess
+GENERATORS["shader+loop"] = lambda cid, folder: gen_shader(cid, folder, loop=True)
 
 
 # --- running plans in supervised worker processes ----------------------------------------

@@ -107,13 +107,14 @@ def test_harness_reports_each_kind_of_bug(tmp_path: Path) -> None:
 
 
 def test_location_rule() -> None:
-    probe = Probe([], {"scene.json"}, {"count"}, lambda: None)
+    probe = Probe([], {"scene.json", "/x"}, {"count"}, lambda: None, main="/x/scene.json")
     assert location_problem("/x/scene.json: 'count' must be >= 1", probe) is None
     assert location_problem("/x/scene.json:3:7: invalid JSON", probe) is None
     assert location_problem("camera: 'count' must be >= 1", probe).startswith(
         "refusal names no input file")
     assert location_problem("/x/scene.json: bad value", probe).startswith(
         "refusal names no key or line")
+    assert location_problem("/x/ramp.png: texture file not found", probe) is None
 
 
 def test_injection_oracle_sees_a_closed_comment() -> None:

@@ -4,8 +4,10 @@ written to a Markdown report and every input that hit a bug saved for reproducti
     .venv/bin/python tools/fuzz_long.py --count 100000 --seed 1 --jobs 2 --out docs/fuzz.md
 
 Inputs cycle through the kinds (shader, scene, beams, cli); every ``--opencl-every``-th
-input of a kind renders through OpenCL instead of the interpreter, and every
-``--proc-every``-th CLI input runs the real ``beamslc`` executable in a subprocess.  Bug
+input of a kind renders through OpenCL instead of the interpreter, every ``--proc-every``-th
+CLI input runs the real ``beamslc`` executable in a subprocess, and every
+``--loop-every``-th shader input is a valid shader with a loop at the int32 limits, rendered
+through OpenCL (where an overflowing counter would hang the kernel).  Bug
 inputs go to ``--bugs`` (one folder per bug class, each case with its files and a
 ``case.json`` naming the command that reruns it).
 """
@@ -29,7 +31,8 @@ import fuzzing  # noqa: E402
 from fuzzing import KINDS, CaseId, Outcome  # noqa: E402
 
 
-def plan(count: int, seed: int, opencl_every: int, proc_every: int) -> list[CaseId]:
+def plan(count: int, seed: int, opencl_every: int, proc_every: int,
+         loop_every: int) -> list[CaseId]:
     out = []
     for i in range(count):
         kind = KINDS[i % len(KINDS)]
@@ -38,6 +41,8 @@ def plan(count: int, seed: int, opencl_every: int, proc_every: int) -> list[Case
             kind += "+cl"
         elif kind == "cli" and proc_every and turn % proc_every == proc_every // 2:
             kind = "cli+proc"
+        elif kind == "shader" and loop_every and turn % loop_every == loop_every // 2:
+            kind = "shader+loop"
         out.append(CaseId(kind, seed, i))
     return out
 
@@ -100,7 +105,8 @@ def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
         "INDEX`.",
         "",
         f"Run: `tools/fuzz_long.py --count {args.count} --seed {args.seed} --jobs {args.jobs} "
-        f"--opencl-every {args.opencl_every} --proc-every {args.proc_every}` on {when}, "
+        f"--opencl-every {args.opencl_every} --proc-every {args.proc_every} --loop-every "
+        f"{args.loop_every}` on {when}, "
         f"commit {commit}{' with local changes to beamsl/' if dirty else ''}, "
         f"{os.cpu_count()} cores ({platform.machine()}), {wall_s / 60:.0f} minutes.  Each "
         f"input had {fuzzing.SOFT_TIMEOUT_S:.0f} s (the worker's alarm) and "
@@ -153,9 +159,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="one input of a kind in this many renders through OpenCL (0: none)")
     ap.add_argument("--proc-every", type=int, default=100,
                     help="one CLI input in this many runs the beamslc executable (0: none)")
+    ap.add_argument("--loop-every", type=int, default=200,
+                    help="one shader input in this many is a valid shader with a loop at the "
+                         "int32 limits, rendered through OpenCL (0: none)")
     ap.add_argument("--start", type=int, default=0, help="first input index (to split runs)")
     args = ap.parse_args(argv)
-    cases = plan(args.start + args.count, args.seed, args.opencl_every, args.proc_every)
+    cases = plan(args.start + args.count, args.seed, args.opencl_every, args.proc_every,
+                 args.loop_every)
     cases = cases[args.start:]
     bugs = Path(args.bugs).resolve()
     bugs.mkdir(parents=True, exist_ok=True)
