@@ -438,7 +438,7 @@ def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
             access: FileAccess, where: str, overridden: Mapping[str, str]) -> Camera:
     kw = {k: cam[k] for k in ("position", "look_at", "up", "fov", "width", "height",
                               "matrix") if k in cam}
-    size = (kw.get("width", 640), kw.get("height", 480))
+    size = (kw.get("width", Camera.width), kw.get("height", Camera.height))
     suffix = _from_override("camera.width", overridden)
     try:
         check_image_size(*size, depth="depth" in cam, where=where,
@@ -449,8 +449,8 @@ def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
         from .image_io import read_depth
         kw["depth"] = read_depth(_file(cam["depth"], "camera.depth", base, access, where))
         if suffix:  # the depth image matches the file's size: resample it to the override
-            kw["width"] = original.get("width", 640)
-            kw["height"] = original.get("height", 480)
+            kw["width"] = original.get("width", Camera.width)
+            kw["height"] = original.get("height", Camera.height)
     with _at("camera", where, overridden):
         camera = Camera(**kw)
         if (camera.width, camera.height) != size:

@@ -413,3 +413,17 @@ def test_confined_scenes_name_only_files_inside(scene_dir: Path, tmp_path_factor
         load_scene(_write(scene_dir, BASE), access=access)
     assert [d.code for d in info.value.diagnostics] == ["E044"]
     assert load_scene(path).shader.name == "physical"  # unconfined, the include is read
+
+
+def test_depth_images_follow_a_size_override(scene_dir: Path) -> None:
+    from beamsl.image_io import write_image
+    write_image(scene_dir / "depth.exr", np.full((18, 32, 3), 5.0, np.float32), dtype="float")
+    data = {**BASE, "camera": {**BASE["camera"], "depth": "depth.exr"}}
+    path = _write(scene_dir, data)
+    assert load_scene(path).camera.depth.shape == (18, 32)
+    scene = load_scene(path, {"size": (16, 9)})
+    assert scene.camera.depth.shape == (9, 16) and np.all(scene.camera.depth == 5.0)
+    err = _refusal(_write(scene_dir, {**data, "camera": {**data["camera"], "width": 8}}))
+    assert err.where == str(path)
+    assert err.message == ("camera.depth: must have shape (height, width) = (18, 8), "
+                           "got (18, 32)")
