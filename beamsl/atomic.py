@@ -78,7 +78,7 @@ def remove_stale_temps(path: str | os.PathLike[str]) -> list[Path]:
     prefix, suffix = _prefix(target), TEMP_MARK + target.suffix
     removed: list[Path] = []
     try:
-        entries = list(os.scandir(target.parent if str(target.parent) else "."))
+        entries = list(os.scandir(target.parent))
     except OSError:
         return removed
     now = time.time()
