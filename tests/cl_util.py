@@ -18,10 +18,10 @@ import pyopencl as cl
 from beamsl.paths import RUNTIME_DIR
 
 
-@lru_cache(maxsize=1)
 def cl_context() -> cl.Context:
-    """One shared context for the test session."""
-    return cl.create_some_context(interactive=False)
+    """The renderer's context (its device choice and its bounded PoCL cache)."""
+    from beamsl.render_cl import get_context
+    return get_context(None)
 
 
 @lru_cache(maxsize=1)
