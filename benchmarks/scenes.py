@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import beamsl
+from beamsl import paths
 from beamsl.beams import CurvedBeams
 from beamsl.generate import spot_light_beams
 
@@ -59,14 +60,9 @@ def camera(width: int, height: int) -> beamsl.Camera:
 
 
 def cache_dir() -> Path:
-    """Where references are kept: $BEAMSL_BENCH_CACHE, else <XDG cache>/beamsl/bench."""
+    """Where references are kept: $BEAMSL_BENCH_CACHE, else beamsl's cache folder/bench."""
     env = os.environ.get("BEAMSL_BENCH_CACHE")
-    if env:
-        path = Path(env)
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"),
-                                                                ".cache")
-        path = Path(base) / "beamsl" / "bench"
+    path = Path(env) if env else paths.cache_dir() / "bench"
     path.mkdir(parents=True, exist_ok=True)
     return path
 
