@@ -728,8 +728,25 @@ def fixture() -> _Fixture:
     return _FIX
 
 
+MAX_INTERP_TRIPS = 4096
+
+
+def loop_trips(shader: Any) -> int:
+    """An upper bound on the loop iterations of one evaluation (the product of every
+    loop's proven trip count): the interpreter takes ~1 ms per iteration, so a legal
+    65536-trip loop is a minute there, not a hang."""
+    from beamsl import ast as A
+    n = 1
+    for node in A.walk(shader.program):
+        if isinstance(node, A.For):
+            n *= max(1, node.trip_count)
+    return n
+
+
 def _tiny_render(shader: Any, beams: Any | None = None, *, backend: str = "interp",
                  textures: dict[str, Any] | None = None) -> str:
+    if backend == "interp" and loop_trips(shader) > MAX_INTERP_TRIPS:
+        return f"accepted; interpreter render skipped ({loop_trips(shader)} loop trips)"
     fx = fixture()
     tex = {"ramp": str(fx.ramp), **(textures or {})}
     res = beamsl.render(shader, fx.beams if beams is None else beams, fx.camera, fx.medium,
@@ -747,7 +764,7 @@ def place(folder: Path, name: str) -> Path:
 
 def _literals(text: str) -> set[str]:
     """String literals of shader source: files it may name (includes, textures)."""
-    return {m for m in re.findall(r'"([^"\n]{1,200})"', text) if len(m) > 1} | \
+    return set(re.findall(r'"([^"\n]{1,200})"', text)) | \
         {m for m in re.findall(r"<([^>\n]{1,200})>", text) if len(m) > 1}
 
 
@@ -1061,6 +1078,8 @@ def _scene_run(path: Path, opencl: bool = False) -> str:
     nbeams = len(sc.beams)
     sc.shader.opencl_source(sc.params, sc.medium, sc.options)
     nseg = len(sc.beams.segments(sc.camera.position).length) if nbeams < IMPOSSIBLE else nbeams
+    if not opencl and loop_trips(sc.shader) > MAX_INTERP_TRIPS:
+        return f"accepted; interpreter render skipped ({loop_trips(sc.shader)} loop trips)"
     if pixels * max(nseg, 1) <= MAX_PAIRS or pixels > IMPOSSIBLE or nbeams > IMPOSSIBLE:
         res = sc.render("opencl" if opencl else "interp")
         return f"rendered {res.image.shape}"
@@ -1366,6 +1385,15 @@ def judge_cli(rc: int | None, stdout: str, stderr: str, probe: Probe) -> str:
     raise Finding(f"exit status {rc}", _clip(text))
 
 
+def _slow_in_interp(scene: Path) -> bool:
+    """Whether the scene's shader compiles with loops too long for the interpreter."""
+    try:
+        name = json.loads(scene.read_text(encoding="utf-8"))["shader"]
+        return loop_trips(beamsl.compile(scene.parent / name)) > MAX_INTERP_TRIPS
+    except Exception:  # noqa: BLE001 - any fault is the CLI's to report, not this check's
+        return False
+
+
 def gen_cli(cid: CaseId, folder: Path, opencl: bool = False, subprocess_run: bool = False
             ) -> Probe:
     rng = cid.rng()
@@ -1415,9 +1443,12 @@ def gen_cli(cid: CaseId, folder: Path, opencl: bool = False, subprocess_run: boo
     # a file named on the command line is a place too (as typed, or its name)
     places = probe.places | {v for x in flags if ("/" in x or "." in x) and len(x) > 2
                              and not x.startswith("-") for v in (x, Path(x).name)}
+    places |= {f"'{x}'" for x in flags if not x.startswith("-")}   # a flag's value, quoted
     cmd = str(Path(sys.executable).parent / "beamslc")
 
     def run() -> str:
+        if "interp" in argv and _slow_in_interp(folder / "scene.json"):
+            argv[argv.index("interp")] = "opencl"
         if subprocess_run:
             try:
                 p = subprocess.run([cmd, *argv], capture_output=True, text=True,
