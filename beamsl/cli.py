@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .diagnostics import BeamslError, CompileError, diagnostics_json, format_diagnostic
+from .inputs import UNCONFINED, FileAccess
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -26,6 +27,11 @@ def _common(p: argparse.ArgumentParser) -> None:
                         "silences warning CODE (e.g. -Wno-W001)")
     p.add_argument("-w", dest="no_warnings", action="store_true", help="silence all warnings")
     p.add_argument("-Werror", dest="werror", action="store_true", help="treat warnings as errors")
+    p.add_argument("--confine", action="store_true",
+                   help="read only files under the scene's folder (check/info/compile: the "
+                        "shader's folder and -I folders) and the stdlib; absolute paths, "
+                        "'..' and symbolic links leading outside are refused, and a refused "
+                        "file is never opened")
 
 
 def _silenced(args: argparse.Namespace) -> list[str]:
@@ -157,11 +163,18 @@ def _params(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _access(args: argparse.Namespace, anchor: str) -> FileAccess:
+    """``--confine``: the folder of the file named on the command line, -I folders, stdlib."""
+    if not args.confine:
+        return UNCONFINED
+    return FileAccess.confined_to(Path(anchor).parent, *args.include)
+
+
 def _compile(args: argparse.Namespace, path: str):
     from .compiler import compile as bsl_compile
     return bsl_compile(Path(path), defines=_defines(args.defines), include=args.include,
-                       disabled_warnings=_silenced(args),
-                       werror=args.werror)
+                       disabled_warnings=_silenced(args), werror=args.werror,
+                       access=_access(args, path))
 
 
 def _print_diags(diags, sources, as_json: bool) -> None:
@@ -208,7 +221,8 @@ def cmd_info(args: argparse.Namespace) -> int:
                   + (f"  {meta}" if meta else ""))
     print(f"  defines: {', '.join(info['outputs_defined']) or 'nothing'}"
           f"; physically-based: {', '.join(info['outputs_physical']) or 'nothing'}")
-    print(f"  textures: {', '.join(info['textures']) or 'none'}")
+    textures = info["textures"] + [f"parameter {p}" for p in info["texture_params"]]
+    print(f"  textures: {', '.join(textures) or 'none'}")
     print(f"  builtins: {', '.join(info['builtins']) or 'none'}")
     print(f"  globals: {', '.join(info['globals']) or 'none'}")
     return 0
@@ -227,7 +241,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
         if args.scene:
             from .render import resolve_params, scene_globals
             from .scene import load_scene
-            sc = load_scene(args.scene, {"shader": args.file})
+            sc = load_scene(args.scene, {"shader": args.file}, access=_access(args, args.scene))
             values = resolve_params(sh, {**sc.params, **_params(args.param)})
             scene = scene_globals(sc.medium, sc.options)
         elif args.param:
@@ -255,7 +269,10 @@ def cmd_compile(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     from .image_io import write_image
     from .scene import load_scene
-    ov: dict[str, Any] = {"params": _params(args.param), "render": {}}
+    ov: dict[str, Any] = {"params": _params(args.param), "render": {}, "origin": {
+        "params": "--param", "defines": "-D", "size": "--size", "shader": "--shader",
+        "render.lanes": "--lanes", "render.cull_tolerance": "--cull", "render.time": "--time",
+        "render.frame": "--frame", "render.binning": "--no-binning", "render.specialise": "-O0"}}
     if args.shader:
         ov["shader"] = args.shader
     if args.defines:
@@ -270,12 +287,13 @@ def cmd_render(args: argparse.Namespace) -> int:
         ov["render"]["binning"] = False
     if args.opt0:
         ov["render"]["specialise"] = False
-    scene = load_scene(args.scene, ov)
+    scene = load_scene(args.scene, ov, access=_access(args, args.scene))
     _print_diags(scene.shader.diagnostics, scene.shader.sources, False)
     output = args.output or scene.output
     if not output:
-        raise BeamslError("no output image: give -o OUT.exr or 'output' in the scene",
-                          args.scene)
+        raise BeamslError("no output image: give -o OUT.exr" + (
+            " (with --confine the scene's 'output' is not used)" if args.confine
+            else " or 'output' in the scene"), args.scene)
     _check_output(output)
     if args.cull is not None and scene.shader.decl.outputs_written and not args.quiet:
         print(f"{args.scene}: warning: --cull has no effect: shader '{scene.shader.name}' "

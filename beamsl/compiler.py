@@ -71,6 +71,15 @@ class Shader:
                                  p.interactive, p.span.line))
         return out
 
+    @property
+    def texture_params(self) -> list[str]:
+        """The string parameters whose values name textures (``tex(ramp, s)``)."""
+        strings = {p.name for p in self.decl.params if p.type_name == "string"}
+        return list(dict.fromkeys(
+            n.args[0].id for n in A.walk(self.program)
+            if isinstance(n, A.Call) and n.name == "tex" and n.args
+            and isinstance(n.args[0], A.Name) and n.args[0].id in strings))
+
     def param(self, name: str) -> A.ShaderParam | None:
         for p in self.decl.params:
             if p.name == name:
@@ -95,6 +104,7 @@ class Shader:
             if not r.writes_radiance else [],
             "writes_radiance": r.writes_radiance,
             "textures": list(r.textures),
+            "texture_params": self.texture_params,
             "builtins": list(r.builtins_used),
             "functions": list(r.functions_used),
             "globals": list(r.globals_used),

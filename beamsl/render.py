@@ -11,9 +11,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from . import ast as A
 from .beams import Beams
-from .camera import Camera
+from .budget import BYTES_PER_PIXEL
+from .camera import Camera, check_image_size
 from .compiler import Shader
 from .diagnostics import BeamslError
 from .fold import FoldError, fold
@@ -231,10 +231,7 @@ def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
     confined ``access`` every file must lie in its folders, and a name not in ``textures``
     must be a relative path."""
     names = list(shader.result.textures)
-    for p in shader.decl.params:
-        if p.symbol is not None and p.symbol.type == Type.STRING and p.name in params:
-            if _used_as_texture(shader, p.name):
-                names.append(str(params[p.name]))
+    names += [str(params[p]) for p in shader.texture_params if p in params]
     names += [n for n in (kernel_names or []) if n not in names]
     out: dict[str, BoundTexture] = {}
     table = dict(textures or {})
@@ -254,17 +251,14 @@ def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
         else:
             path = access.resolve(name, Path(base_dir if base_dir is not None else "."),
                                   "texture", shader.program.main_file)
-            tex = load_texture(path, access=access)
+            try:
+                tex = load_texture(path, access=access)
+            except BeamslError as exc:
+                raise BeamslError(f"texture '{name}' (not listed in the scene's textures, "
+                                  f"so read from {path}): {exc.message}",
+                                  shader.program.main_file) from None
         out[name] = BoundTexture(tex, wrap)
     return out
-
-
-def _used_as_texture(shader: Shader, pname: str) -> bool:
-    for n in A.walk(shader.program):
-        if isinstance(n, A.Call) and n.name == "tex" and n.args and isinstance(n.args[0], A.Name) \
-                and n.args[0].id == pname:
-            return True
-    return False
 
 
 def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None = None,
@@ -281,6 +275,8 @@ def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None =
     # arrays may have been changed in place since construction: check them again
     beams.validate()
     camera.validate()
+    if backend in BYTES_PER_PIXEL:  # the interpreter needs ~5x the kernel's memory
+        check_image_size(camera.width, camera.height, backend, camera.depth is not None)
     values = resolve_params(shader, params)
     tex = resolve_textures(shader, textures, values, access=access, base_dir=base_dir)
     if backend == "interp":

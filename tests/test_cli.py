@@ -177,3 +177,37 @@ def test_bad_usage_exits_2(scene_dir: Path, capsys, flags: list[str], said: str)
     with pytest.raises(SystemExit) as exc:
         main(["render", str(scene_dir / "scene.json"), "-o", str(scene_dir / "x.exr"), *flags])
     assert exc.value.code == 2 and said in capsys.readouterr().err
+
+
+def test_info_lists_textures_named_by_parameters(capsys) -> None:
+    assert main(["info", str(ROOT / "examples" / "figure4" / "textured.bsl")]) == 0
+    assert "  textures: parameter ramp\n" in capsys.readouterr().out
+    assert main(["info", "--json", str(ROOT / "examples" / "figure4" / "textured.bsl")]) == 0
+    assert json.loads(capsys.readouterr().out)["texture_params"] == ["ramp"]
+
+
+def test_confine_refuses_files_outside_and_the_scenes_output(scene_dir: Path, capsys) -> None:
+    shader = scene_dir / "peek.bsl"
+    shader.write_text('#include "/etc/passwd"\nshader peek() { }\n')
+    assert main(["check", "--confine", str(shader)]) == 1
+    err = capsys.readouterr().err
+    assert "error[E044]: #include '/etc/passwd': absolute paths are refused" in err
+    assert "root:" not in err
+    scene = str(scene_dir / "scene.json")
+    assert main(["render", "--confine", scene, "--quiet"]) == 1
+    assert "with --confine the scene's 'output' is not used" in capsys.readouterr().err
+    out = scene_dir / "c.png"
+    assert main(["render", "--confine", scene, "-o", str(out), "--quiet"]) == 0
+    assert out.is_file()
+    assert main(["render", "--confine", scene, "-o", str(out), "--shader", str(shader)]) == 1
+    assert "error[E044]: #include '/etc/passwd'" in capsys.readouterr().err
+    assert main(["render", scene, "-o", str(out), "--confine", "--shader", "/etc/hostname"]) == 1
+    assert "outside the folders that confined mode allows" in capsys.readouterr().err
+
+
+def test_scene_output_is_relative_to_the_working_folder(scene_dir: Path, tmp_path_factory,
+                                                       capsys) -> None:
+    work = tmp_path_factory.mktemp("work")
+    r = run(["render", str(scene_dir / "scene.json"), "--quiet"], cwd=work)
+    assert r.returncode == 0, r.stderr
+    assert (work / "spot_fog.exr").is_file() and not (scene_dir / "spot_fog.exr").exists()
