@@ -168,7 +168,8 @@ def check_file(path: str | os.PathLike[str], limit: int, what: str) -> os.stat_r
 def open_limited(path: str | os.PathLike[str], limit: int, what: str) -> Iterator[BinaryIO]:
     """``path`` opened for binary reading when it is a regular file of at most ``limit``
     bytes.  It is opened non-blocking (a FIFO swapped in after the first check cannot
-    hang the open) and checked again on the descriptor."""
+    hang the open) and checked again on the descriptor.  An OSError while the caller reads
+    (EIO from /proc/self/mem, say) becomes a BeamslError naming the file."""
     check_file(path, limit, what)
     where = str(path)
     try:
@@ -182,7 +183,10 @@ def open_limited(path: str | os.PathLike[str], limit: int, what: str) -> Iterato
         os.close(fd)
         raise
     with os.fdopen(fd, "rb") as f:
-        yield f
+        try:
+            yield f
+        except OSError as exc:
+            raise _os_error(exc, what, where) from None
 
 
 def read_limited(path: str | os.PathLike[str], limit: int, what: str) -> bytes:

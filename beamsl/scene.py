@@ -429,7 +429,10 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
                               "wrap": entry.get("wrap", "periodic")}
     output = d.get("output")
     if output is not None:
-        output = str(access.resolve(output, base, "output", where))
+        # like -o: relative to the working folder, so rendering a scene from a library or a
+        # read-only share does not write beside it; a confined scene (someone else's)
+        # does not choose where anything is written
+        output = None if access.confined else str(Path.cwd() / output)
     return Scene(shader, beams, camera, medium, params, textures, options, output, where,
                  access=access, base_dir=str(base))
 

@@ -371,3 +371,10 @@ def test_a_define_with_a_lone_surrogate_is_refused() -> None:
     exc = refused(MAIN, defines={"X": "1\ud800"})
     assert [d.code for d in exc.diagnostics] == ["E036"]
     exc.format().encode("utf-8")
+
+
+def test_a_read_error_after_the_checks_names_the_file() -> None:
+    # /proc/self/mem passes as a regular file of size 0; reading it fails with EIO
+    with pytest.raises(BeamslError) as info:
+        beamsl.load_beams("/proc/self/mem")
+    assert info.value.where == "/proc/self/mem" and "Input/output error" in info.value.message

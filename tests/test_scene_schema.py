@@ -271,7 +271,8 @@ def test_every_example_scene_validates_and_loads() -> None:
         validate_scene(data, str(path))
         scene = load_scene(path)
         assert scene.camera.width == data["camera"]["width"] and len(scene.beams) > 0
-        assert scene.output == str(path.parent / data["output"])
+        assert scene.output == str(Path.cwd() / data["output"])  # like -o
+        assert load_scene(path, access=FileAccess.confined_to(path.parent)).output is None
 
 
 def test_the_doc_table_is_the_schema_table() -> None:
@@ -393,11 +394,10 @@ def test_confined_scenes_name_only_files_inside(scene_dir: Path, tmp_path_factor
     (outside / "secret.bsl").write_text("float secret() { return 1; }\n")
     access = FileAccess.confined_to(scene_dir)
     path = _write(scene_dir, BASE)
-    assert load_scene(path, access=access).output == str(scene_dir / "spot_fog.exr")
+    assert load_scene(path, access=access).output is None  # the caller says where to write
     cases = [("shader", str(outside / "secret.bsl"), "shader", "absolute paths are refused"),
              ("shader", "../" + outside.name + "/secret.bsl", "shader", "outside the folders"),
              ("beams", "../beams.npz", "beams", "outside the folders"),
-             ("output", "../out.exr", "output", "outside the folders"),
              ("camera", {**BASE["camera"], "depth": "/tmp/d.exr"}, "camera.depth",
               "absolute paths are refused"),
              ("textures", {"r": "../r.png"}, "textures.r", "outside the folders"),
