@@ -14,12 +14,13 @@ from .beams import Beams, load_beams, save_beams
 from .camera import Camera
 from .compiler import ParamInfo, Shader, compile
 from .diagnostics import BeamslError, CompileError, Diagnostic
+from .inputs import FileAccess
 from .medium import Medium
 from .render import RenderOptions, RenderResult, render
 from .scene import Scene, load_scene
 
 __version__ = "0.1.0"
 
-__all__ = ["Beams", "BeamslError", "Camera", "CompileError", "Diagnostic", "Medium",
-           "ParamInfo", "RenderOptions", "RenderResult", "Scene", "Shader", "compile",
-           "load_beams", "load_scene", "render", "save_beams"]
+__all__ = ["Beams", "BeamslError", "Camera", "CompileError", "Diagnostic", "FileAccess",
+           "Medium", "ParamInfo", "RenderOptions", "RenderResult", "Scene", "Shader",
+           "compile", "load_beams", "load_scene", "render", "save_beams"]

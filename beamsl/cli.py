@@ -342,7 +342,8 @@ def _explain_nan(scene: Any, res: Any, args: argparse.Namespace) -> str:
         from .render import RenderOptions
         opts = RenderOptions(**{**vars(scene.options), "device": args.device})
         rep = explain_nan(scene.shader, scene.beams, scene.camera, scene.medium,
-                          scene.params, scene.textures, opts, result=res)
+                          scene.params, scene.textures, opts, result=res,
+                          access=scene.access, base_dir=scene.base_dir)
         if rep is not None:
             return f"{rep} (shader '{scene.shader.name}')"
     y, x, _ = (int(v) for v in np.argwhere(~np.isfinite(res.image))[0])

@@ -10,6 +10,7 @@ variable, an output or a return value is named by file and line.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
@@ -20,6 +21,7 @@ from .beams import Beams, Segments
 from .camera import Camera
 from .compiler import Shader
 from .geometry import beam_samples
+from .inputs import UNCONFINED, FileAccess
 from .interp import Frame, Interpreter
 from .medium import Medium
 from .render_interp import SAMPLE_NAMES, sample_env, segment_attributes
@@ -129,7 +131,8 @@ def explain_nan(shader: Shader, beams: Beams, camera: Camera, medium: Medium | N
                 params: Mapping[str, Any] | None = None,
                 textures: Mapping[str, Any] | None = None,
                 options: RenderOptions | None = None,
-                result: RenderResult | None = None) -> NanReport | None:
+                result: RenderResult | None = None, *, access: FileAccess = UNCONFINED,
+                base_dir: str | os.PathLike[str] | None = None) -> NanReport | None:
     """Render with the OpenCL kernel's NaN report on; None if the image is finite, else
     the pixel, beam and first shader statement that produced the NaN or Inf.
 
@@ -139,7 +142,8 @@ def explain_nan(shader: Shader, beams: Beams, camera: Camera, medium: Medium | N
     options = replace(options or RenderOptions(), debug_nan=True)
     medium = medium or Medium()
     res = result if result is not None else render(shader, beams, camera, medium, params,
-                                                   textures, options, backend="opencl")
+                                                   textures, options, backend="opencl",
+                                                   access=access, base_dir=base_dir)
     if "nan_pixel" not in res.stats:
         return None
     x, y = res.stats["nan_pixel"]
@@ -152,7 +156,7 @@ def explain_nan(shader: Shader, beams: Beams, camera: Camera, medium: Medium | N
         return NanReport(**base, file=None, line=None, statement=None, value=None,
                          stage="geometry")
     values = resolve_params(shader, params)
-    tex = resolve_textures(shader, textures, values)
+    tex = resolve_textures(shader, textures, values, access=access, base_dir=base_dir)
     tracer = TraceInterpreter(shader.program, values, tex)
     with np.errstate(all="ignore"):
         out = tracer.run(env, 1)
