@@ -63,7 +63,10 @@ SOFT_TIMEOUT_S = 10.0           # per input, by the worker's own alarm
 HARD_TIMEOUT_S = 30.0           # per input, by the parent killing the worker
 IMAGE_SIZE = (8, 6)             # every render is this small unless a mutation says otherwise
 MAX_PAIRS = 400_000             # pixel x segment pairs the interpreter is given at most
-IMPOSSIBLE = 1 << 28            # pixels or beams beyond any machine: must be refused up front
+# Pixels or beams beyond any machine (hundreds of GiB): such a render must be refused up
+# front.  Mutations give values that are either small or this big, never in between, so a
+# MemoryError under the workers' MEMORY_LIMIT is beamsl's fault on any machine.
+IMPOSSIBLE = 1 << 34
 
 
 # --- outcomes ----------------------------------------------------------------------------
@@ -1309,7 +1312,7 @@ def _flag_pool(command: str) -> list[list[str]]:
                          ["--param", "rings=1e400"], ["--param", "=1"], ["-o", "out.cl"],
                          ["-o", "missing/dir/out.cl"], ["-o", "/dev/full"]]
     return common + [
-        ["--size", "0x90"], ["--size", "100000x100000"], ["--size", "30000x30000"],
+        ["--size", "0x90"], ["--size", "100000x100000"], ["--size", "70000x70000"],
         ["--size", "axb"], ["--size", "8x"], ["--size", "-1x5"], ["--size", "1e3x2"],
         ["--size", "4x4"], ["--size", "1x1"], ["--size", "99999999999999999999x1"],
         ["--param", "rings=NaN"], ["--param", "rings=1e400"], ["--param", "gain=[1,2]"],

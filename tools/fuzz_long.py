@@ -119,17 +119,18 @@ def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
         "\"beamsl bug\" message, a refusal that does not name the file and the key or line, "
         "or a hostile file name that changes the tokens of the generated C.",
         "",
-        "| kind | inputs | ok | refused | bugs | median s | slowest s |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| kind | inputs | ok | refused | bugs | median s | slowest s | total s |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     tot: Counter = Counter()
     for kind in sorted(t.kinds):
         c = t.kinds[kind]
         tot.update(c)
         lines.append(f"| {kind} | {c['inputs']} | {c['ok']} | {c['refusal']} | {c['bug']} | "
-                     f"{_median(t.seconds[kind]):.3f} | {max(t.seconds[kind]):.2f} |")
+                     f"{_median(t.seconds[kind]):.3f} | {max(t.seconds[kind]):.2f} | "
+                     f"{sum(t.seconds[kind]):.0f} |")
     lines.append(f"| **all** | **{tot['inputs']}** | {tot['ok']} | {tot['refusal']} | "
-                 f"**{tot['bug']}** | | |")
+                 f"**{tot['bug']}** | | | {sum(sum(v) for v in t.seconds.values()):.0f} |")
     lines += ["", f"## Bugs by class ({len(t.bugs)})", ""]
     if t.bugs:
         lines += ["| class | inputs | first input | what it said |", "|---|---:|---|---|"]
