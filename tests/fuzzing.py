@@ -43,6 +43,7 @@ import tempfile
 import time
 import traceback
 import zipfile
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -1667,7 +1668,9 @@ def run_plan(plan: Sequence[CaseId], *, jobs: int = 1, soft_s: float = SOFT_TIME
 
     with contextlib.ExitStack() as stack:
         base = workdir or Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="bslfuzz")))
-        slots = [_Slot(n, list(plan[n::jobs]), base, keep, soft_s) for n in range(jobs)]
+        # cases spread by a hash of their id, so every worker gets a mix of kinds
+        share = [[c for c in plan if zlib.crc32(str(c).encode()) % jobs == n] for n in range(jobs)]
+        slots = [_Slot(n, share[n], base, keep, soft_s) for n in range(jobs)]
         live = [s for s in slots if s.todo]
         for s in live:
             s.launch()
