@@ -158,13 +158,13 @@ def message_shape(text: str) -> str:
 
 def location_problem(text: str, probe: Probe) -> str | None:
     """Why a refusal's text (``where`` and message) does not locate the fault, or None."""
-    if not any(p and p in text for p in probe.places):
+    head = text.split(": ", 1)[0]
+    if not any(p and p in text for p in probe.places) and head not in PATH_TRICKS:
         return f"refusal names no input file [{message_shape(text)}]"
     if probe.whole_file or _LINECOL.search(text) or any(_word_in(k, text) for k in probe.keys):
         return None
     # a file the input refers to (a shader, texture, beam file or output named by its path)
     # is at fault as a whole: missing, unreadable, of the wrong kind
-    head = text.split(": ", 1)[0]
     if head.startswith("/") and head != probe.main:
         return None
     return f"refusal names no key or line [{message_shape(text)}]"
@@ -759,6 +759,22 @@ def _tiny_render(shader: Any, beams: Any | None = None, *, backend: str = "inter
     return f"rendered {backend}{'' if finite else ' (non-finite pixels)'}"
 
 
+def _kernel_matches_interpreter(shader: Any) -> str:
+    """Render with both backends; a loop the kernel counts differently shows as a factor."""
+    if loop_trips(shader) > MAX_INTERP_TRIPS:
+        return _tiny_render(shader, backend="opencl")
+    fx = fixture()
+    tex = {"ramp": str(fx.ramp)}
+    a, b = (beamsl.render(shader, fx.beams, fx.camera, fx.medium, textures=tex,
+                          backend=be).image.astype(np.float64) for be in ("opencl", "interp"))
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        return "rendered both (non-finite pixels)"
+    err = float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-30))
+    if err > 1e-3 and np.abs(b).max() > 1e-30:
+        raise Finding("kernel and interpreter disagree", f"relative L2 {err:.3g}")
+    return f"kernel = interpreter (relative L2 {err:.1e})"
+
+
 def place(folder: Path, name: str) -> Path:
     """``folder / name`` for a hostile ``name``: never outside ``folder``, parents made."""
     path = folder / name.lstrip("/").replace("..", "__")
@@ -852,6 +868,8 @@ def gen_shader(cid: CaseId, folder: Path, opencl: bool = False, loop: bool = Fal
             if _strip_c(plain.opencl_source()) != _strip_c(src):
                 raise Finding("file name changes the generated C (injection)",
                               f"name {sorted(places)[-1]!r}")
+        if loop:
+            return _kernel_matches_interpreter(sh)
         return _tiny_render(sh, backend="opencl" if opencl else "interp")
 
     return Probe(notes, places, literals, run, call=call,
