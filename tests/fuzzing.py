@@ -1760,6 +1760,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     if args.cmd == "repro":
         cid = CaseId(args.kind, args.seed, args.index)
         folder = Path(args.dir or tempfile.mkdtemp(prefix="bslrepro"))
+        folder.mkdir(parents=True, exist_ok=True)
         probe = GENERATORS[cid.kind](cid, folder)
         print(f"case {cid}: files in {folder}\n  mutations: {probe.notes}\n  call: {probe.call}")
         try:
