@@ -325,15 +325,11 @@ def pick_source(rng: random.Random) -> tuple[str, str]:
 
 
 def _vocabulary() -> dict[str, list[str]]:
-    from beamsl import builtins, shader_kinds
-    try:
-        from beamsl import lex as lexer
-    except ImportError:   # before the lexer module's rename
-        from beamsl import lexer  # type: ignore[no-redef]
+    from beamsl import builtins, lex, shader_kinds
     kind = shader_kinds.SHADER_KINDS["shader"]
     return {
-        "keyword": sorted(lexer.KEYWORDS),
-        "punct": sorted(lexer.PUNCT),
+        "keyword": sorted(lex.KEYWORDS),
+        "punct": sorted(lex.PUNCT),
         "builtin": sorted(builtins.BUILTINS),
         "global": [g.name for g in kind.globals] + sorted(shader_kinds.BUILTIN_CONSTANTS),
         "output": [o.name for o in kind.outputs],
@@ -1477,12 +1473,14 @@ def gen_cli(cid: CaseId, folder: Path, opencl: bool = False, subprocess_run: boo
             argv[argv.index("interp")] = "opencl"
         if subprocess_run:
             try:
-                p = subprocess.run([cmd, *argv], capture_output=True, text=True,
-                                   timeout=HARD_TIMEOUT_S, cwd=folder, errors="backslashreplace")
+                p = subprocess.run([cmd, *argv], capture_output=True, timeout=HARD_TIMEOUT_S,
+                                   cwd=folder)
             except subprocess.TimeoutExpired:
                 raise FuzzTimeout() from None
+            # bytes decoded by hand: text mode would turn a '\r' of a file name into '\n'
+            out, err = (b.decode("utf-8", "backslashreplace") for b in (p.stdout, p.stderr))
             return judge_cli(p.returncode if p.returncode >= 0 else 128 - p.returncode,
-                             p.stdout, p.stderr, final)
+                             out, err, final)
         rc, out, err, exc = _cli_text(argv)
         if exc is not None:
             raise exc
