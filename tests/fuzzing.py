@@ -325,7 +325,11 @@ def pick_source(rng: random.Random) -> tuple[str, str]:
 
 
 def _vocabulary() -> dict[str, list[str]]:
-    from beamsl import builtins, lex, shader_kinds
+    from beamsl import builtins, shader_kinds
+    try:
+        from beamsl import lex
+    except ImportError:   # before the lexer module's rename
+        from beamsl import lexer as lex  # type: ignore[no-redef]
     kind = shader_kinds.SHADER_KINDS["shader"]
     return {
         "keyword": sorted(lex.KEYWORDS),
