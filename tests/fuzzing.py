@@ -217,8 +217,19 @@ def _alarm(signum: int, frame: Any) -> None:
     raise FuzzTimeout()
 
 
+BUILD_FACTOR = 3   # inputs that build an OpenCL program or start beamslc get this many limits
+
+
+def time_limit(kind: str, seconds: float) -> float:
+    """The time limit of an input of ``kind``: a fresh OpenCL build takes 1-2 s on an idle
+    machine and 8 s on a loaded one, which is no hang."""
+    return seconds * BUILD_FACTOR if "+" in kind else seconds
+
+
 def execute(cid: CaseId, folder: Path, soft_s: float = SOFT_TIMEOUT_S) -> Outcome:
-    """Generate case ``cid`` into ``folder`` and drive it under a ``soft_s`` alarm."""
+    """Generate case ``cid`` into ``folder`` and drive it under a ``soft_s`` alarm (longer
+    for the kinds that build OpenCL, see ``time_limit``)."""
+    soft_s = time_limit(cid.kind, soft_s)
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     try:
@@ -1647,7 +1658,8 @@ class _Slot:
                     self.todo = [c for c in self.todo if str(c) != o.case]
                     self.current = None
                     sink(o)
-        overdue = self.current is not None and time.monotonic() - self.current[1] > hard_s
+        overdue = self.current is not None and \
+            time.monotonic() - self.current[1] > time_limit(self.current[0].kind, hard_s)
         if rc is None and not overdue:
             return True
         if rc is None:
@@ -1657,7 +1669,8 @@ class _Slot:
             cid = self.current[0]
             bug = "hang" if overdue else f"worker died (exit status {rc})"
             o = Outcome(str(cid), cid.kind, cid.seed, cid.index, "bug", bug,
-                        f"no result after {hard_s:.0f} s" if overdue else "",
+                        f"no result after {time_limit(cid.kind, hard_s):.0f} s" if overdue
+                        else "",
                         round(time.monotonic() - self.current[1], 3))
             if self.keep is not None:
                 save_case(cid, self.base / f"scratch{self.n}" / cid.slug, o, self.keep)
