@@ -110,8 +110,9 @@ def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
         f"commit {commit}{' with local changes to beamsl/' if dirty else ''}, "
         f"{os.cpu_count()} cores ({platform.machine()}), {wall_s / 60:.0f} minutes.  Each "
         f"input had {fuzzing.SOFT_TIMEOUT_S:.0f} s (the worker's alarm) and "
-        f"{fuzzing.HARD_TIMEOUT_S:.0f} s (killed) and {fuzzing.MEMORY_LIMIT >> 30} GiB of "
-        "address space.",
+        f"{fuzzing.HARD_TIMEOUT_S:.0f} s (killed), {fuzzing.BUILD_FACTOR} times those for the "
+        "kinds that build OpenCL or start beamslc (`+cl`, `+loop`, `+proc`), and "
+        f"{fuzzing.MEMORY_LIMIT >> 30} GiB of address space.",
         "",
         "An outcome is **ok** (accepted: compiled, OpenCL C generated, rendered 8x6), a "
         "**refusal** (`BeamslError`/`CompileError`, or CLI exit 1/2, naming the input file and "
