@@ -627,7 +627,10 @@ def mutate_source(rng: random.Random, text: str, notes: list[str]) -> str:
                                   "bsl_" + toks[k], "__" + toks[k], toks[k] + "\u00e9",
                                   "float4", "half", "kernel", "__global", "printf", "main"])
         elif op == "nest":
-            k = rng.choice([20, 100, 300, 1000, 10000, 100000])
+            # depths past the limit (256) either cheap to refuse or far past any time limit
+            # while refusing them costs ~0.1 ms a level: never in between, so whether an
+            # input is too slow does not depend on the machine
+            k = rng.choices([20, 100, 300, 1000, 10000, 500000], [3, 3, 3, 3, 3, 1])[0]
             a, b = rng.choice([("(", ")"), ("{", "}"), ("[", "]"), ("[[", "]]"), ("-", ""),
                                ("!", ""), ("-(", ")"), ("sin(", ")"), ("(", "")])
             toks[i] = a * k + toks[i] + b * k
