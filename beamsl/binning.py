@@ -227,20 +227,26 @@ def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.nda
     return sid, row, cs, ce
 
 
-def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
-                 depth_tmax: np.ndarray | None = None) -> Bins:
-    """Bin ``seg`` (positions relative to ``seg.camera_position``) for ``camera``.
+@dataclass
+class _Grid:
+    """The tiles of one binning: their count, and per tile column (row) the slopes X/Z
+    (Y/Z) of its first and last pixel-centre rays, padded outwards; with per-pixel ray
+    ends, each tile's farthest one and the farthest overall."""
 
-    ``depth_tmax``: optional (H, W) per-pixel ray ends (``camera.ray_tmax()``). Returns
-    ``Bins`` whose ``stats`` count segments culled behind the eye, outside the frustum and
-    beyond the depth, segments covering every tile, candidate and final (segment, tile) pairs.
-    """
-    if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or tile < 1:
-        raise BeamslError(f"'tile' must be a whole number >= 1, got {tile!r}", "binning")
-    tile = int(tile)
+    tile: int
+    tiles_x: int
+    tiles_y: int
+    tx_a: np.ndarray
+    tx_b: np.ndarray
+    ty_a: np.ndarray
+    ty_b: np.ndarray
+    tile_far: np.ndarray | None
+    far: float
+
+
+def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None) -> _Grid:
     w, h = camera.width, camera.height
     tiles_x, tiles_y = -(-w // tile), -(-h // tile)
-    ntiles = tiles_x * tiles_y
     tile_far = None
     far = math.inf
     if depth_tmax is not None:
@@ -252,10 +258,6 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
             raise BeamslError("'depth_tmax' holds NaN", "binning")
         tile_far = _tile_tmax(depth_tmax, tile, tiles_x, tiles_y) * (1 + 1e-5) + 1e-30
         far = float(depth_tmax.max()) if depth_tmax.size else math.inf
-
-    f, r, t = camera.basis()
-    basis = np.stack([r, t, f], axis=1)
-    shift = np.asarray(seg.camera_position, dtype=np.float64) - camera.position
     kx = camera.tan_half_fov * camera.aspect
     pad_x = _PIXEL_PAD * 2 * kx / w
     pad_y = _PIXEL_PAD * 2 * camera.tan_half_fov / h
@@ -267,49 +269,78 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     last = np.minimum(first + tile, h) - 1
     ty_a = (1 - 2 * (first + 0.5) / h) * camera.tan_half_fov + pad_y
     ty_b = (1 - 2 * (last + 0.5) / h) * camera.tan_half_fov - pad_y
-    def one_chunk(lo: int) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, int]]:
-        hi = min(lo + _CHUNK, len(seg))
-        st = dict.fromkeys(_COUNTS, 0)
-        tiles_out: list[np.ndarray] = []
-        items_out: list[np.ndarray] = []
-        start = seg.start[lo:hi].astype(np.float64) + shift
-        end = start + seg.direction[lo:hi].astype(np.float64) * seg.length[lo:hi, None]
-        fp = _footprints(start @ basis, end @ basis, seg.radius[lo:hi].astype(np.float64),
-                         camera, tile, far)
-        st["culled_behind"] += fp.behind
-        st["culled_frustum"] += fp.frustum
-        st["culled_depth"] += fp.depth
-        st["covers_all"] += fp.everywhere
-        live = np.flatnonzero(fp.live)
-        nrows = fp.r1[live] - fp.r0[live] + 1
-        st["candidate_pairs"] += int((nrows * (fp.c1[live] - fp.c0[live] + 1)).sum())
-        group = (np.cumsum(nrows) - nrows) // _MAX_ROWS
-        cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(live)]])
-        for g0, g1 in zip(cuts[:-1], cuts[1:]):
-            sid, row, cs, ce = _row_spans(fp, live[g0:g1], nrows[g0:g1], tx_a, tx_b,
-                                          ty_a, ty_b)
-            boxed = int((fp.c1[sid] - fp.c0[sid] + 1).sum())
-            cnt = np.maximum(ce - cs + 1, 0)
-            st["culled_refine"] += boxed - int(cnt.sum())
-            rep = np.repeat(np.arange(len(sid)), cnt)
-            col = cs[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            tile_id = row[rep] * tiles_x + col
-            sid = sid[rep]
-            if tile_far is not None:
-                deep = fp.dmin[sid] > tile_far[tile_id]
-                st["culled_depth_pairs"] += int(deep.sum())
-                tile_id, sid = tile_id[~deep], sid[~deep]
-            tiles_out.append(tile_id)
-            items_out.append((sid + lo).astype(np.int32))
-        return tiles_out, items_out, st
+    return _Grid(tile, tiles_x, tiles_y, tx_a, tx_b, ty_a, ty_b, tile_far, far)
 
+
+def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
+               ) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, int]]:
+    """Tile ids and segment indices of the (tile, segment) pairs of segments
+    [lo, lo + _CHUNK), in steps of about _MAX_ROWS (segment, tile row) pairs, and their
+    culling counts."""
+    hi = min(lo + _CHUNK, len(seg))
+    st = dict.fromkeys(_COUNTS, 0)
+    tiles_out: list[np.ndarray] = []
+    items_out: list[np.ndarray] = []
+    f, r, t = camera.basis()
+    basis = np.stack([r, t, f], axis=1)
+    shift = np.asarray(seg.camera_position, dtype=np.float64) - camera.position
+    start = seg.start[lo:hi].astype(np.float64) + shift
+    end = start + seg.direction[lo:hi].astype(np.float64) * seg.length[lo:hi, None]
+    fp = _footprints(start @ basis, end @ basis, seg.radius[lo:hi].astype(np.float64),
+                     camera, grid.tile, grid.far)
+    st["culled_behind"] += fp.behind
+    st["culled_frustum"] += fp.frustum
+    st["culled_depth"] += fp.depth
+    st["covers_all"] += fp.everywhere
+    live = np.flatnonzero(fp.live)
+    nrows = fp.r1[live] - fp.r0[live] + 1
+    st["candidate_pairs"] += int((nrows * (fp.c1[live] - fp.c0[live] + 1)).sum())
+    group = (np.cumsum(nrows) - nrows) // _MAX_ROWS
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(live)]])
+    for g0, g1 in zip(cuts[:-1], cuts[1:]):
+        tile_id, sid = _tile_pairs(fp, live[g0:g1], nrows[g0:g1], grid, st)
+        tiles_out.append(tile_id)
+        items_out.append((sid + lo).astype(np.int32))
+    return tiles_out, items_out, st
+
+
+def _tile_pairs(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, grid: _Grid,
+                st: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The (tile id, segment) pairs of the segments ``idx`` (chunk-relative): their row
+    spans (step 2) expanded tile by tile, less tiles beyond the depth (step 3)."""
+    sid, row, cs, ce = _row_spans(fp, idx, nrows, grid.tx_a, grid.tx_b, grid.ty_a, grid.ty_b)
+    boxed = int((fp.c1[sid] - fp.c0[sid] + 1).sum())
+    cnt = np.maximum(ce - cs + 1, 0)
+    st["culled_refine"] += boxed - int(cnt.sum())
+    rep = np.repeat(np.arange(len(sid)), cnt)
+    col = cs[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    tile_id = row[rep] * grid.tiles_x + col
+    sid = sid[rep]
+    if grid.tile_far is not None:
+        deep = fp.dmin[sid] > grid.tile_far[tile_id]
+        st["culled_depth_pairs"] += int(deep.sum())
+        tile_id, sid = tile_id[~deep], sid[~deep]
+    return tile_id, sid
+
+
+def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
+                 depth_tmax: np.ndarray | None = None) -> Bins:
+    """Bin ``seg`` (positions relative to ``seg.camera_position``) for ``camera``.
+
+    ``depth_tmax``: optional (H, W) per-pixel ray ends (``camera.ray_tmax()``). Returns
+    ``Bins`` whose ``stats`` count segments culled behind the eye, outside the frustum and
+    beyond the depth, segments covering every tile, candidate and final (segment, tile) pairs.
+    """
+    if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or tile < 1:
+        raise BeamslError(f"'tile' must be a whole number >= 1, got {tile!r}", "binning")
+    grid = _grid(camera, int(tile), depth_tmax)
     chunks = range(0, len(seg), _CHUNK)
     workers = min(len(chunks), os.cpu_count() or 1, _MAX_THREADS)
     if workers > 1:  # NumPy releases the GIL in its array loops
         with ThreadPoolExecutor(workers) as pool:
-            done = list(pool.map(one_chunk, chunks))
+            done = list(pool.map(lambda lo: _bin_chunk(seg, lo, camera, grid), chunks))
     else:
-        done = [one_chunk(lo) for lo in chunks]
+        done = [_bin_chunk(seg, lo, camera, grid) for lo in chunks]
     tiles_out = [t for d in done for t in d[0]]
     items_out = [i for d in done for i in d[1]]
     stats = {"segments": len(seg), **{k: sum(d[2][k] for d in done) for k in _COUNTS}}
@@ -318,9 +349,11 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     if len(items) > np.iinfo(np.int32).max:
         raise BeamslError(f"{len(items)} beam-tile pairs exceed the int32 limit; use larger "
                           f"tiles or fewer beams", "binning")
+    ntiles = grid.tiles_x * grid.tiles_y
     key = tile_ids.astype(np.uint16) if ntiles <= 1 << 16 else tile_ids
     order = np.argsort(key, kind="stable")
     offsets = np.zeros(ntiles + 1, np.int64)
     np.cumsum(np.bincount(tile_ids, minlength=ntiles), out=offsets[1:])
     stats["pairs"] = int(len(items))
-    return Bins(offsets.astype(np.int32), items[order], tiles_x, tiles_y, tile, w, h, stats)
+    return Bins(offsets.astype(np.int32), items[order], grid.tiles_x, grid.tiles_y, grid.tile,
+                camera.width, camera.height, stats)

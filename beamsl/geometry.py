@@ -147,6 +147,64 @@ def kernel_code(kernel: str) -> int:
     return KERNEL_MODELS[kernel]
 
 
+def _axis_approach(a: np.ndarray, w: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Where rays ``a`` pass the beam axes (start ``w``, direction ``d``) closest:
+    (cos a.d, sin, whether sin is above SIN_EPS, 1/sin (0 where not), the ray parameter
+    t* of the closest approach, the distance u* there)."""
+    ax, ay, az = _parts(a)
+    wx, wy, wz = _parts(w)
+    dx, dy, dz = _parts(d)
+    cos_ad = ax * dx + ay * dy + az * dz
+    # cross(a, d) == cross(a - s d, d); a - s d is small and exact for (anti)parallel pairs.
+    sgn = np.where(cos_ad < 0.0, -1.0, 1.0)
+    ex, ey, ez = ax - sgn * dx, ay - sgn * dy, az - sgn * dz
+    cx, cy, cz = ey * dz - ez * dy, ez * dx - ex * dz, ex * dy - ey * dx
+    sin2 = cx * cx + cy * cy + cz * cz
+    sin_t = np.sqrt(sin2)
+    has_k = sin2 > SIN_EPS * SIN_EPS
+    inv_s = np.where(has_k, 1.0 / np.where(has_k, sin_t, 1.0), 0.0)
+    # m = cross(w, d), the beam line's moment about the eye: |m| is the distance of the
+    # line from the eye, and the closest approach is t* = m.c / sin^2 (no division by
+    # cos) at distance |a.m| / sin = |e.m| / sin (e.m has no cancellation when a ~ d)
+    mx, my, mz = wy * dz - wz * dy, wz * dx - wx * dz, wx * dy - wy * dx
+    tstar = np.where(has_k, (mx * cx + my * cy + mz * cz) * inv_s * inv_s, 0.0)
+    u = np.where(has_k, np.abs(ex * mx + ey * my + ez * mz) * inv_s,
+                 np.sqrt(mx * mx + my * my + mz * mz))
+    return cos_ad, sin_t, has_k, inv_s, tstar, u
+
+
+def _tube_interval(u: np.ndarray, radius: np.ndarray, tstar: np.ndarray, inv_s: np.ndarray,
+                   has_k: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The ray interval [k0, k1] inside the infinite tube of ``radius``: (whether the ray
+    enters it, the half-chord sqrt(r^2 - u*^2) across the tube, k0, k1)."""
+    q = u / radius
+    a_n2 = (1.0 - q) * (1.0 + q)
+    in_tube = a_n2 > 0.0
+    a_r = radius * np.sqrt(np.maximum(a_n2, 0.0))
+    h = a_r * inv_s
+    k0 = np.where(has_k, tstar - h, -np.inf)
+    k1 = np.where(has_k, tstar + h, np.inf)
+    return in_tube, a_r, k0, k1
+
+
+def _end_planes(w: np.ndarray, d: np.ndarray, cos_ad: np.ndarray, length: np.ndarray
+                ) -> tuple[np.ndarray, ...]:
+    """The ray interval [a0, a1] between the segments' end planes: (d.w, whether the ray
+    crosses them (|cos| above COS_EPS), 1/cos (1 where not), a0, a1)."""
+    wx, wy, wz = _parts(w)
+    dx, dy, dz = _parts(d)
+    dw = dx * wx + dy * wy + dz * wz
+    has_a = np.abs(cos_ad) > COS_EPS
+    inv_c = 1.0 / np.where(has_a, cos_ad, 1.0)
+    ta = dw * inv_c
+    tb = (length + dw) * inv_c
+    # a zero-length segment has no extent, even for a ray lying in its end plane
+    inside = (-dw >= 0.0) & (-dw <= length) & (length > 0.0)
+    a0 = np.where(has_a, np.minimum(ta, tb), np.where(inside, -np.inf, np.inf))
+    a1 = np.where(has_a, np.maximum(ta, tb), np.where(inside, np.inf, -np.inf))
+    return dw, has_a, inv_c, a0, a1
+
+
 def beam_samples(a: np.ndarray, tmax: np.ndarray, w: np.ndarray, d: np.ndarray,
                  length: np.ndarray, radius: np.ndarray,
                  kernel: str = "epanechnikov") -> dict[str, np.ndarray]:
@@ -170,42 +228,10 @@ def beam_samples(a: np.ndarray, tmax: np.ndarray, w: np.ndarray, d: np.ndarray,
     shape = np.broadcast_shapes(a.shape[:-1], w.shape[:-1], d.shape[:-1], tmax.shape,
                                 length.shape, radius.shape)
     ax, ay, az = _parts(a)
-    wx, wy, wz = _parts(w)
-    dx, dy, dz = _parts(d)
     with np.errstate(all="ignore"):
-        cos_ad = ax * dx + ay * dy + az * dz
-        # cross(a, d) == cross(a - s d, d); a - s d is small and exact for (anti)parallel pairs.
-        sgn = np.where(cos_ad < 0.0, -1.0, 1.0)
-        ex, ey, ez = ax - sgn * dx, ay - sgn * dy, az - sgn * dz
-        cx, cy, cz = ey * dz - ez * dy, ez * dx - ex * dz, ex * dy - ey * dx
-        sin2 = cx * cx + cy * cy + cz * cz
-        sin_t = np.sqrt(sin2)
-        has_k = sin2 > SIN_EPS * SIN_EPS
-        inv_s = np.where(has_k, 1.0 / np.where(has_k, sin_t, 1.0), 0.0)
-        # m = cross(w, d), the beam line's moment about the eye: |m| is the distance of the
-        # line from the eye, and the closest approach is t* = m.c / sin^2 (no division by
-        # cos) at distance |a.m| / sin = |e.m| / sin (e.m has no cancellation when a ~ d)
-        mx, my, mz = wy * dz - wz * dy, wz * dx - wx * dz, wx * dy - wy * dx
-        tstar = np.where(has_k, (mx * cx + my * cy + mz * cz) * inv_s * inv_s, 0.0)
-        u = np.where(has_k, np.abs(ex * mx + ey * my + ez * mz) * inv_s,
-                     np.sqrt(mx * mx + my * my + mz * mz))
-        q = u / radius
-        a_n2 = (1.0 - q) * (1.0 + q)
-        in_tube = a_n2 > 0.0
-        a_r = radius * np.sqrt(np.maximum(a_n2, 0.0))    # sqrt(r^2 - u*^2)
-        h = a_r * inv_s
-        k0 = np.where(has_k, tstar - h, -np.inf)
-        k1 = np.where(has_k, tstar + h, np.inf)
-
-        dw = dx * wx + dy * wy + dz * wz
-        has_a = np.abs(cos_ad) > COS_EPS
-        inv_c = 1.0 / np.where(has_a, cos_ad, 1.0)
-        ta = dw * inv_c
-        tb = (length + dw) * inv_c
-        # a zero-length segment has no extent, even for a ray lying in its end plane
-        inside = (-dw >= 0.0) & (-dw <= length) & (length > 0.0)
-        a0 = np.where(has_a, np.minimum(ta, tb), np.where(inside, -np.inf, np.inf))
-        a1 = np.where(has_a, np.maximum(ta, tb), np.where(inside, np.inf, -np.inf))
+        cos_ad, sin_t, has_k, inv_s, tstar, u = _axis_approach(a, w, d)
+        in_tube, a_r, k0, k1 = _tube_interval(u, radius, tstar, inv_s, has_k)
+        dw, has_a, inv_c, a0, a1 = _end_planes(w, d, cos_ad, length)
 
         t0 = np.maximum(np.maximum(k0, a0), 0.0)
         t1 = np.minimum(np.minimum(k1, a1), tmax)
