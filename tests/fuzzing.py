@@ -289,6 +289,9 @@ def _test_snippets() -> list[tuple[str, str]]:
     return out
 
 
+CORPUS_ENV = "BEAMSL_FUZZ_CORPUS"   # "stable": no shaders from the test modules
+
+
 def shader_corpus() -> list[tuple[str, str, bool]]:
     """(name, text, compiles) of every real shader: the stdlib (as shaders of their own),
     the examples, the diagnostics tests (most of them deliberately wrong), the shaders in
@@ -304,7 +307,9 @@ def shader_corpus() -> list[tuple[str, str, bool]]:
         named.append((str(f.relative_to(ROOT)), _as_shader(text) if f.parent.name == "stdlib"
                       else text))
     out = []
-    for name, text in named + _test_snippets():
+    # CI uses the stable part only, so editing a test's shader does not change its inputs
+    snippets = [] if os.environ.get(CORPUS_ENV) == "stable" else _test_snippets()
+    for name, text in named + snippets:
         try:
             beamsl.compile(text)
             ok = True
@@ -1609,8 +1614,9 @@ class _Slot:
     """One worker process and the part of the plan it has yet to finish."""
 
     def __init__(self, n: int, plan: list[CaseId], base: Path, keep: Path | None,
-                 soft_s: float) -> None:
+                 soft_s: float, corpus: str) -> None:
         self.n, self.todo, self.base, self.keep, self.soft_s = n, list(plan), base, keep, soft_s
+        self.corpus = corpus
         self.proc: subprocess.Popen | None = None
         self.pos = 0
         self.current: tuple[CaseId, float] | None = None
@@ -1628,7 +1634,7 @@ class _Slot:
         scratch = self.base / f"scratch{self.n}"
         scratch.mkdir(exist_ok=True)
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-                   PYTHONHASHSEED="0", PYTHONPATH=str(ROOT))
+                   PYTHONHASHSEED="0", PYTHONPATH=str(ROOT), **{CORPUS_ENV: self.corpus})
         log = open(self.base / f"worker{self.n}.log", "ab")
         self.proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).resolve()), "worker", "--plan", str(planfile),
@@ -1697,8 +1703,9 @@ class _Slot:
 def run_plan(plan: Sequence[CaseId], *, jobs: int = 1, soft_s: float = SOFT_TIMEOUT_S,
              hard_s: float = HARD_TIMEOUT_S, keep: Path | None = None,
              on_outcome: Callable[[Outcome], None] | None = None,
-             workdir: Path | None = None) -> list[Outcome]:
-    """Run ``plan`` in ``jobs`` worker processes; every case gets exactly one Outcome."""
+             workdir: Path | None = None, corpus: str = "all") -> list[Outcome]:
+    """Run ``plan`` in ``jobs`` worker processes; every case gets exactly one Outcome.
+    ``corpus="stable"`` leaves out the shaders quoted in the test modules."""
     results: list[Outcome] = []
 
     def sink(o: Outcome) -> None:
@@ -1710,7 +1717,7 @@ def run_plan(plan: Sequence[CaseId], *, jobs: int = 1, soft_s: float = SOFT_TIME
         base = workdir or Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="bslfuzz")))
         # cases spread by a hash of their id, so every worker gets a mix of kinds
         share = [[c for c in plan if zlib.crc32(str(c).encode()) % jobs == n] for n in range(jobs)]
-        slots = [_Slot(n, share[n], base, keep, soft_s) for n in range(jobs)]
+        slots = [_Slot(n, share[n], base, keep, soft_s, corpus) for n in range(jobs)]
         live = [s for s in slots if s.todo]
         for s in live:
             s.launch()
