@@ -2,6 +2,11 @@
 files and command lines (tests/fuzzing.py), each driven through the API or the CLI, must
 give no bug: no traceback, no hang, no "beamsl bug" message, no refusal that fails to name
 the file and the key or line.  The long run (tools/fuzz_long.py) covers >= 100 000 inputs.
+
+The inputs are fixed by their ids and start from the stable corpus (stdlib, examples,
+tests/diagnostics), so the set only changes when those or tests/fuzzing.py change.  Each
+input has a time limit (tests/fuzzing.py SOFT_TIMEOUT_S / HARD_TIMEOUT_S), so the whole
+plan is bounded; it takes about a minute on 2 shared cores.
 """
 from __future__ import annotations
 
@@ -31,7 +36,7 @@ def _plan() -> list[CaseId]:
 @pytest.fixture(scope="module")
 def outcomes(tmp_path_factory: pytest.TempPathFactory) -> list[Outcome]:
     keep = tmp_path_factory.mktemp("fuzz-bugs")
-    outs = run_plan(_plan(), jobs=1, keep=keep)
+    outs = run_plan(_plan(), jobs=1, keep=keep, corpus="stable")
     summary = summarise(outs)
     print("\n" + fuzzing.one_line(summary) + f"; bug inputs in {keep}")
     return outs
