@@ -11,6 +11,7 @@ from typing import Any, Iterator
 
 from . import ast as A
 from . import builtins as bi
+from . import ops
 from .diagnostics import DiagnosticSink, Note, Span
 from .fold import FoldError, fold
 from .shader_kinds import BUILTIN_CONSTANTS, SHADER_KINDS, ShaderKind
@@ -594,22 +595,13 @@ class Checker:
         if t is None:
             return
         e.rate = e.operand.rate
-        if e.op == "!":
-            if t not in (Type.BOOL, Type.INT, Type.FLOAT):
-                self.sink.error("E106", f"'!' needs a bool, int or float, not {t}", e.span)
-                return
-            e.type = Type.BOOL
-        else:
-            if not t.is_numeric:
-                self.sink.error("E106", f"unary '{e.op}' needs a number, not {t}", e.span)
-                return
-            if t == Type.BOOL:
-                e.operand = self._wrap(e.operand, Type.INT)
-                t = Type.INT
-            e.type = t
+        typing = self._typing(ops.UNARY[e.op].type_rule(e.op, t), e)
+        if typing is not None:
+            e.type = typing.result
 
     def _e_Binary(self, e: A.Binary) -> None:
-        logical = e.op in ("&&", "||")
+        op = ops.BINARY[e.op]
+        logical = op.kind == ops.LOGICAL
         if logical:
             self.cond_depth += 1
         self._expr(e.left)
@@ -620,40 +612,25 @@ class Checker:
         if lt is None or rt is None:
             return
         e.rate = max(e.left.rate, e.right.rate)
-        bad = f"invalid operands to '{e.op}': {lt} and {rt}"
-        if Type.STRING in (lt, rt):
-            self.sink.error("E121", f"strings are names only: {bad}", e.span)
+        typing = self._typing(op.type_rule(e.op, lt, rt), e)
+        if typing is None:
             return
         if logical:
             for side in (e.left, e.right):
                 self._condition(side)
-            e.type = Type.BOOL
-            return
-        if lt == Type.BOOL and rt == Type.BOOL and e.op in ("==", "!="):
-            e.type = Type.BOOL
-            return
-        lt2 = Type.INT if lt == Type.BOOL else lt
-        rt2 = Type.INT if rt == Type.BOOL else rt
-        common = arithmetic_result(lt2, rt2)
-        if common is None:
-            self.sink.error("E105", bad + (" (convert with color(v) or vector(c))"
-                                           if lt.is_triple and rt.is_triple else ""), e.span)
-            return
-        if e.op in ("<", "<=", ">", ">=") and common.is_triple:
-            self.sink.error("E105", f"'{e.op}' compares numbers, not {common}s", e.span)
-            return
-        if e.op == "^" and common == Type.INT:
-            common = Type.FLOAT
-        if e.op == "^" and rt.is_triple and not lt.is_triple:
-            self.sink.error("E105", bad, e.span)
-            return
-        if e.op == "^" and lt.is_triple and rt in (Type.INT, Type.FLOAT):
-            e.left = self._wrap(e.left, common)
-            e.right = self._wrap(e.right, Type.FLOAT)
-        else:
-            e.left = self._wrap(e.left, common)
-            e.right = self._wrap(e.right, common)
-        e.type = Type.BOOL if e.op in ("==", "!=", "<", "<=", ">", ">=") else common
+        want_left, want_right = typing.operands
+        if want_left is not None:
+            e.left = self._wrap(e.left, want_left)
+        if want_right is not None:
+            e.right = self._wrap(e.right, want_right)
+        e.type = typing.result
+
+    def _typing(self, verdict: ops.Typing | ops.Rejection, e: A.Expr) -> ops.Typing | None:
+        """A type rule's verdict on ``e``: its Typing, or None once the refusal is reported."""
+        if isinstance(verdict, ops.Rejection):
+            self.sink.error(verdict.code, verdict.message, e.span)
+            return None
+        return verdict
 
     def _e_Ternary(self, e: A.Ternary) -> None:
         self._expr(e.cond)
@@ -789,13 +766,13 @@ class Checker:
             if want is not None:
                 e.args[i] = self._wrap(a, want)
         e.rate = max((a.rate for a in e.args), default=Rate.CONSTANT)
-        if e.name == "tex":
+        if ov.resource == "texture":
             self._resource_string(e.args[0], "texture name")
             name = _string_value(e.args[0])
             if name is not None and name not in self.ctx.textures:
                 self.ctx.textures.append(name)
             e.rate = max(e.args[1].rate, Rate.SCENE)
-        elif e.name == "spline":
+        elif ov.resource == "spline basis":
             self._spline_args(e, ov)
 
     def _resource_string(self, arg: A.Expr, what: str) -> None:

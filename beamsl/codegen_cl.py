@@ -13,15 +13,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from . import ast as A
+from . import builtins as bi
+from . import ops
 from .c_text import c_comment_text
 from .diagnostics import CompileError, Diagnostic, Span
 from .optimise import value_rates
 from .paths import RUNTIME_DIR
+from .semantics import LUMA
 from .shader_kinds import ShaderKind
 from .types import Rate, Type
-
-SUFFIXED = {"bsl_noise1", "bsl_noise3", "bsl_snoise1", "bsl_snoise3", "bsl_cellnoise1",
-            "bsl_cellnoise3", "bsl_hash1", "bsl_hash2"}
 
 
 @dataclass
@@ -212,15 +212,7 @@ class CodeGen:
         return self.rates.get(id(sym), Rate.SAMPLE) >= Rate.SAMPLE
 
     def x_Unary(self, e: A.Unary) -> V:
-        a = self.expr(e.operand)
-        if e.op == "+":
-            return a
-        if e.op == "-":
-            if a.type == Type.INT:
-                return V([self.call_rt("bsl_ineg", [a], a.vec)], a.vec, a.type)
-            return V([f"(-{c})" for c in a.comps], a.vec, a.type)
-        m = self.to_mask(a)
-        return V([f"BSL_NOT({m.comps[0]})" if m.vec else f"(!{m.comps[0]})"], m.vec, Type.BOOL)
+        return self.operator(ops.UNARY[e.op], e.operand.type, e.type, [self.expr(e.operand)])
 
     def to_mask(self, a: V) -> V:
         """A bool-valued V: 0/1 for scalars, 0/-1 for lanes."""
@@ -230,42 +222,52 @@ class CodeGen:
         return V([f"({a.comps[0]} != {zero})"], a.vec, Type.BOOL)
 
     def x_Binary(self, e: A.Binary) -> V:
-        return self.binary(e.op, e.left.type, e.type, self.expr(e.left), self.expr(e.right))
+        return self.operator(ops.BINARY[e.op], e.left.type, e.type,
+                             [self.expr(e.left), self.expr(e.right)])
 
-    def binary(self, op: str, t: Type, result: Type, a: V, b: V) -> V:
-        """``a op b`` on generated values; ``t`` is the operands' common type."""
+    # ------------------------------------------------------------ operators (ops table)
+    def operator(self, op: ops.Op, t: Type, result: Type, args: list[V]) -> V:
+        """``op`` applied to generated values; ``t`` is the operands' type after the
+        checker's conversions (the left one's, for && and ||)."""
+        return getattr(self, op.codegen_method)(op, t, result, args)
+
+    def spell(self, spelling: str, args: list[V], vec: bool) -> str:
+        """One component: a runtime call (``_s``/``_v``) or the format string filled in."""
+        if bi.is_runtime_function(spelling):
+            return self.call_rt(spelling, args, vec)
+        return spelling.format(*(a.comps[0] for a in args))
+
+    def op_arithmetic(self, op: ops.Op, t: Type, result: Type, args: list[V]) -> V:
+        """Component by component; a scalar operand of a triple is spread."""
+        vec = any(a.vec for a in args)
+        by_uniform = len(args) == 2 and args[0].vec and not args[1].vec
+        spelling = op.spelling(t, vec, by_uniform)
+        n = max(len(a.comps) for a in args)
+        comps = [_spread(a.comps, n) for a in args]
+        return V([self.spell(spelling, [V([c[i]], a.vec, a.type) for a, c in zip(args, comps)],
+                             vec) for i in range(n)], vec, result)
+
+    def op_comparison(self, op: ops.Op, t: Type, result: Type, args: list[V]) -> V:
+        """Triples compare component by component, joined by ``op.combine``."""
+        a, b = args
         vec = a.vec or b.vec
-        if op in ("&&", "||"):
-            ma, mb = self.to_mask(a), self.to_mask(b)
-            if vec:
-                ma, mb = self.bcast(ma), self.bcast(mb)
-            sym = "&" if op == "&&" else "|"
-            return V([f"({ma.comps[0]} {sym} {mb.comps[0]})"], vec, Type.BOOL)
-        if op in ("==", "!=", "<", "<=", ">", ">="):
-            if a.type == Type.BOOL and vec:
-                a, b = self.bcast(a), self.bcast(b)
-            parts = [f"({x} {op} {y})" for x, y in zip(a.comps, _spread(b.comps, len(a.comps)))]
-            if len(parts) == 3:
-                joiner = " & " if op == "==" else " | "
-                return V(["(" + joiner.join(parts) + ")"], vec, Type.BOOL)
-            return V(parts, vec, Type.BOOL)
-        n = max(len(a.comps), len(b.comps))
-        ac, bc = _spread(a.comps, n), _spread(b.comps, n)
-        out: list[str] = []
-        for x, y in zip(ac, bc):
-            if op in ("+", "-", "*") and t == Type.INT:
-                # wrapping 32-bit arithmetic: signed overflow is undefined in C
-                fn = {"+": "bsl_iadd", "-": "bsl_isub", "*": "bsl_imul"}[op]
-                out.append(self.call_rt(fn, [V([x], a.vec, a.type), V([y], b.vec, b.type)], vec))
-            elif op in ("+", "-", "*"):
-                out.append(f"({x} {op} {y})")
-            elif op == "/" and t != Type.INT and a.vec and not b.vec:
-                out.append(f"bsl_div_vs({x}, {y})")
-            else:
-                fn = {("/", False): "bsl_div", ("%", False): "bsl_fmod", ("^", False): "bsl_pow",
-                      ("/", True): "bsl_idiv", ("%", True): "bsl_imod"}[(op, t == Type.INT)]
-                out.append(self.call_rt(fn, [V([x], a.vec, a.type), V([y], b.vec, b.type)], vec))
-        return V(out, vec, result)
+        if a.type == Type.BOOL and vec:
+            a, b = self.bcast(a), self.bcast(b)
+        spelling = op.spelling(t, vec)
+        parts = [self.spell(spelling, [V([x], a.vec, a.type), V([y], b.vec, b.type)], vec)
+                 for x, y in zip(a.comps, _spread(b.comps, len(a.comps)))]
+        if len(parts) == 3:
+            assert op.combine is not None, f"'{op.symbol}' of triples needs a combine"
+            return V(["(" + op.combine.join(parts) + ")"], vec, Type.BOOL)
+        return V(parts, vec, Type.BOOL)
+
+    def op_logical(self, op: ops.Op, t: Type, result: Type, args: list[V]) -> V:
+        """On masks: 0/1 for scalars, 0/-1 for lanes."""
+        masks = [self.to_mask(a) for a in args]
+        vec = any(m.vec for m in masks)
+        if vec:
+            masks = [self.bcast(m) for m in masks]
+        return V([self.spell(op.spelling(t, vec), masks, vec)], vec, Type.BOOL)
 
     def call_rt(self, fn: str, args: list[V], vec: bool) -> str:
         if vec:
@@ -330,54 +332,76 @@ class CodeGen:
         args = [self.expr(a) if a.type != Type.STRING else V([], False, Type.STRING)
                 for a in e.args]
         if ov.runtime:
+    # ------------------------------------------------------------ builtins (builtins table)
             self.runtime.add(ov.runtime)
-        if e.name == "tex":
-            return self.tex(e, args)
-        if e.name == "spline":
-            return self.spline(e, args)
-        vec = any(a.vec for a in args)
-        name = ov.cl
-        sfx = ("_v" if vec else "_s") if name.startswith("bsl_") else ""
-        if vec:
-            args = [self.bcast(a) for a in args]
-        if ov.componentwise and e.name == "abs" and ov.ret == Type.INT:
-            # OpenCL's abs(int) is unsigned; reinterpret so abs(INT_MIN) stays INT_MIN
-            cast = "BSL_AS_VINT" if vec else "as_int"
-            return V([f"{cast}(abs({args[0].comps[0]}))"], vec, Type.INT)
-        if ov.componentwise:
-            n = 3 if ov.ret.is_triple else 1
-            return V([f"{name}{sfx}({', '.join(_spread(a.comps, n)[i] for a in args)})"
-                      for i in range(n)], vec, ov.ret)
-        if e.name in ("noise", "snoise", "cellnoise", "hash"):
-            flat = [c for a in args for c in a.comps]
-            return V([f"{name}{sfx}({', '.join(flat)})"], vec, ov.ret)
-        args = [self.bind(a) for a in args]
-        a = args[0]
-        if e.name == "dot":
-            b = args[1]
-            return V([_dot(a.comps, b.comps)], vec, Type.FLOAT)
-        if e.name == "length":
-            return V([f"sqrt({_dot(a.comps, a.comps)})"], vec, Type.FLOAT)
-        if e.name == "distance":
-            d = self.bind(V([f"({x} - {y})" for x, y in zip(a.comps, args[1].comps)], vec, Type.VECTOR))
-            return V([f"sqrt({_dot(d.comps, d.comps)})"], vec, Type.FLOAT)
-        if e.name == "normalize":
-            n = self.bind(V([f"sqrt({_dot(a.comps, a.comps)})"], vec, Type.FLOAT))
-            return V([self.call_rt("bsl_div", [V([x], vec, Type.FLOAT), n], vec) for x in a.comps],
-                     vec, Type.VECTOR)
-        if e.name == "cross":
-            x, y = a.comps, args[1].comps
-            return V([f"({x[1]} * {y[2]} - {x[2]} * {y[1]})", f"({x[2]} * {y[0]} - {x[0]} * {y[2]})",
-                      f"({x[0]} * {y[1]} - {x[1]} * {y[0]})"], vec, Type.VECTOR)
-        if e.name == "luminance":
-            c = a.comps
-            return V([f"(0.2126f * {c[0]} + 0.7152f * {c[1]} + 0.0722f * {c[2]})"], vec, Type.FLOAT)
-        if e.name in ("isnan", "isinf", "isfinite"):
-            return V([f"{name}({a.comps[0]})"], vec, Type.BOOL)
-        raise CompileError([Diagnostic("error", "E200", f"no OpenCL lowering for '{e.name}'",
-                                       e.span)])
+        lower = getattr(self, "call_" + ov.lowering, None)
+        if lower is None:
+            raise CompileError([Diagnostic("error", "E200", f"no OpenCL lowering for "
+                                           f"'{e.name}'", e.span)])
+        return lower(e, ov, args)
 
-    def tex(self, e: A.Call, args: list[V]) -> V:
+    def lanes_of(self, args: list[V]) -> tuple[bool, list[V]]:
+        """Whether any argument has lanes, and the arguments broadcast to match."""
+        vec = any(a.vec for a in args)
+        return vec, [self.bcast(a) for a in args] if vec else args
+
+    def suffixed(self, ov: bi.Overload, vec: bool) -> str:
+        return ov.cl + (("_v" if vec else "_s") if bi.is_runtime_function(ov.cl) else "")
+
+    def call_componentwise(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, args = self.lanes_of(args)
+        name = self.suffixed(ov, vec)
+        n = 3 if ov.ret.is_triple else 1
+        return V([f"{name}({', '.join(_spread(a.comps, n)[i] for a in args)})"
+                  for i in range(n)], vec, ov.ret)
+
+    def call_call(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, args = self.lanes_of(args)
+        flat = [c for a in args for c in a.comps]
+        return V([f"{self.suffixed(ov, vec)}({', '.join(flat)})"], vec, ov.ret)
+
+    def call_iabs(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        # OpenCL's abs(int) is unsigned; reinterpret so abs(INT_MIN) stays INT_MIN
+        vec, args = self.lanes_of(args)
+        cast = "BSL_AS_VINT" if vec else "as_int"
+        return V([f"{cast}({ov.cl}({args[0].comps[0]}))"], vec, Type.INT)
+
+    def bound(self, args: list[V]) -> tuple[bool, list[V]]:
+        """``lanes_of``, each component in a temporary: the lowering uses it more than once."""
+        vec, args = self.lanes_of(args)
+        return vec, [self.bind(a) for a in args]
+
+    def call_dot(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, (a, b) = self.bound(args)
+        return V([_dot(a.comps, b.comps)], vec, Type.FLOAT)
+
+    def call_length(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, (a,) = self.bound(args)
+        return V([f"sqrt({_dot(a.comps, a.comps)})"], vec, Type.FLOAT)
+
+    def call_distance(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, (a, b) = self.bound(args)
+        d = self.bind(V([f"({x} - {y})" for x, y in zip(a.comps, b.comps)], vec, Type.VECTOR))
+        return V([f"sqrt({_dot(d.comps, d.comps)})"], vec, Type.FLOAT)
+
+    def call_normalize(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, (a,) = self.bound(args)
+        n = self.bind(V([f"sqrt({_dot(a.comps, a.comps)})"], vec, Type.FLOAT))
+        return V([self.call_rt(ov.cl, [V([x], vec, Type.FLOAT), n], vec) for x in a.comps],
+                 vec, Type.VECTOR)
+
+    def call_cross(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, (a, b) = self.bound(args)
+        x, y = a.comps, b.comps
+        return V([f"({x[1]} * {y[2]} - {x[2]} * {y[1]})", f"({x[2]} * {y[0]} - {x[0]} * {y[2]})",
+                  f"({x[0]} * {y[1]} - {x[1]} * {y[0]})"], vec, Type.VECTOR)
+
+    def call_luminance(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
+        vec, (c,) = self.bound(args)
+        return V(["(" + " + ".join(f"{flit(w)} * {x}" for w, x in zip(LUMA, c.comps)) + ")"],
+                 vec, Type.FLOAT)
+
+    def call_tex(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
         name_expr = e.args[0]
         name = name_expr.value if isinstance(name_expr, A.Literal) else None
         if name is None:
@@ -392,11 +416,11 @@ class CodeGen:
         ct = "vfloat" if vec else "float"
         self.emit(f"{ct} {out[0]}, {out[1]}, {out[2]};")
         off, width, wrap = (f"tex_off[{idx}]", f"tex_width[{idx}]", f"tex_wrap[{idx}]")
-        self.emit(f"bsl_tex{'_v' if vec else '_s'}(texels, {off}, {width}, {wrap}, {s.comps[0]}, "
+        self.emit(f"{ov.cl}{'_v' if vec else '_s'}(texels, {off}, {width}, {wrap}, {s.comps[0]}, "
                   f"&{out[0]}, &{out[1]}, &{out[2]});")
         return V(out, vec, Type.COLOR)
 
-    def spline(self, e: A.Call, args: list[V]) -> V:
+    def call_spline(self, e: A.Call, ov: bi.Overload, args: list[V]) -> V:
         from .spline import BASES
         basis = e.args[0].value if isinstance(e.args[0], A.Literal) else None
         if basis is None:
@@ -413,7 +437,7 @@ class CodeGen:
             arr = self.fresh("knots")
             vals = ", ".join(k.comps[c] for k in knots)
             self.emit(f"const float {arr}[{len(knots)}] = {{{vals}}};")
-            out.append(f"bsl_spline{'_v' if t.vec else '_s'}({BASES[basis]}, {t.comps[0]}, "
+            out.append(f"{ov.cl}{'_v' if t.vec else '_s'}({BASES[basis]}, {t.comps[0]}, "
                        f"{arr}, {len(knots)})")
         return V(out, t.vec, e.type)
 
@@ -518,7 +542,8 @@ class CodeGen:
         target = st.target
         value = self.expr(st.value)
         if st.op != "=":
-            value = self.binary(st.op[0], target.type, target.type, self.expr(target), value)
+            value = self.operator(ops.BINARY[st.op[0]], target.type, target.type,
+                                  [self.expr(target), value])
         if isinstance(target, A.Member):
             base = self.expr(target.obj)
             names = [base.comps[target.index]]

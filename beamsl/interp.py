@@ -16,7 +16,8 @@ import numpy as np
 from . import ast as A
 from . import semantics as sem
 from .diagnostics import BeamslError
-from .fold import construct
+from .fold import Evaluator, fold
+from .ops import BINARY
 from .types import Type
 
 
@@ -119,7 +120,7 @@ class Interpreter:
             val = self._eval(st.value, f, m)
             if st.op != "=":
                 cur = self._eval(st.target, f, m)
-                val = sem.binary_op(st.op[0], st.target.type, cur, val)
+                val = BINARY[st.op[0]].meaning(st.target.type, cur, val)
             self._store(st.target, val, f, m)
         elif isinstance(st, A.ExprStmt):
             self._eval(st.expr, f, m)
@@ -175,38 +176,12 @@ class Interpreter:
 
     # ------------------------------------------------------------ expressions
     def _eval(self, e: A.Expr, f: Frame, mask: Any) -> Any:
-        if isinstance(e, A.Literal):
-            v = e.value
-            if isinstance(v, tuple):
-                return np.asarray(v, dtype=np.float64).reshape(3, 1)
-            return v if isinstance(v, str) else (
-                np.float64(v) if e.type == Type.FLOAT else
-                np.int64(v) if e.type == Type.INT else np.bool_(v))
-        if isinstance(e, A.Name):
-            return self._name(e, f)
-        if isinstance(e, A.Unary):
-            return sem.unary_op(e.op, e.operand.type, self._eval(e.operand, f, mask))
-        if isinstance(e, A.Binary):
-            return sem.binary_op(e.op, e.left.type, self._eval(e.left, f, mask),
-                                 self._eval(e.right, f, mask))
-        if isinstance(e, A.Ternary):
-            c = np.asarray(self._eval(e.cond, f, mask)) != 0
-            a = self._eval(e.then, f, mask)
-            b = self._eval(e.other, f, mask)
-            return np.where(c, a, b)
-        if isinstance(e, A.Construct):
-            return construct(e.target, [a.type for a in e.args],
-                             [self._eval(a, f, mask) for a in e.args])
-        if isinstance(e, A.Member):
-            return np.asarray(self._eval(e.obj, f, mask))[e.index]
-        if isinstance(e, A.Call):
-            return self._call(e, f, mask)
-        raise TypeError(type(e).__name__)
+        return Evaluator(lambda n: self._name(n, f),
+                         lambda c, args: self._call(c, args, f, mask))(e)
 
     def _name(self, e: A.Name, f: Frame) -> Any:
         sym = e.ref
         if sym.kind == "const":
-            from .fold import fold
             return fold(e)
         if sym.kind == "param":
             return self.param_values[id(sym)]
@@ -226,35 +201,22 @@ class Interpreter:
             return _zero(sym.type)
         return f.values[key]
 
-    def _call(self, e: A.Call, f: Frame, mask: Any) -> Any:
+    def _call(self, e: A.Call, args: list[Any], f: Frame, mask: Any) -> Any:
         target = e.ref
         if isinstance(target, A.FunctionDecl):
-            return self._user_call(e, target, f, mask)
-        args = [self._eval(a, f, mask) for a in e.args]
-        if e.name == "tex":
+            return self._user_call(e, target, args, f, mask)
+        if target.resource == "texture":
             tex = self.textures.get(args[0])
             if tex is None:
                 raise InterpError(f"texture '{args[0]}' was not supplied")
-            s = np.asarray(args[1], dtype=np.float64)
-            return _triple(np.moveaxis(np.asarray(tex.lookup(s), dtype=np.float64), -1, 0))
-        if e.name == "spline":
-            out = self._spline(e, args)
-            return _triple(out) if e.type.is_triple else out
+            args = [tex, *args[1:]]
         return target.impl(*args)
 
-    def _spline(self, e: A.Call, args: list[Any]) -> Any:
-        from .spline import spline
-        basis, t, knots = args[0], np.asarray(args[1], dtype=np.float64), args[2:]
-        if e.type.is_triple:
-            comps = [np.asarray(k, dtype=np.float64).reshape(3, -1) for k in knots]
-            return np.stack([_spline_knots(spline, basis, t, [k[c] for k in comps])
-                             for c in range(3)])
-        return _spline_knots(spline, basis, t, [np.asarray(k, dtype=np.float64) for k in knots])
-
-    def _user_call(self, e: A.Call, fn: A.FunctionDecl, f: Frame, mask: Any) -> Any:
+    def _user_call(self, e: A.Call, fn: A.FunctionDecl, args: list[Any], f: Frame,
+                   mask: Any) -> Any:
         callee = Frame(ret_type=fn.ret_type)
-        for a, p in zip(e.args, fn.params):
-            callee.values[id(p.symbol)] = self._eval(a, f, mask)
+        for v, p in zip(args, fn.params):
+            callee.values[id(p.symbol)] = v
         self._exec_block(fn.body, callee, mask)
         for a, p in zip(e.args, fn.params):
             if p.is_output:
@@ -262,24 +224,6 @@ class Interpreter:
         if fn.ret_type is None or fn.ret_type == Type.VOID:
             return None
         return callee.result if callee.result is not None else _zero(fn.ret_type)
-
-
-def _triple(x: np.ndarray) -> np.ndarray:
-    """A colour computed from uniform inputs has shape (3,); values are (3, 1) or (3, n)."""
-    return x.reshape(3, 1) if x.ndim == 1 else x
-
-
-def _spline_knots(spline, basis: str, t: np.ndarray, knots: list[np.ndarray]) -> np.ndarray:
-    """Evaluate a float spline; knots may be uniform (scalars) or vary per sample."""
-    if all(np.ndim(k) == 0 or np.size(k) == 1 for k in knots):
-        return np.asarray(spline(basis, t, [float(np.reshape(k, -1)[0]) for k in knots]))
-    shape = np.broadcast_shapes(np.shape(t), *[np.shape(k) for k in knots])
-    tb = np.broadcast_to(t, shape).reshape(-1)
-    kb = np.stack([np.broadcast_to(k, shape).reshape(-1) for k in knots])
-    out = np.empty(tb.shape)
-    for i in range(tb.size):  # per-sample knots are rare; correctness over speed here
-        out[i] = spline(basis, tb[i:i + 1], kb[:, i])[0]
-    return out.reshape(shape)
 
 
 def _coerce_value(v: Any, t: Type) -> Any:

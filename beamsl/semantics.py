@@ -22,6 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .spline import spline
+from .types import Type
+
 FLT_MIN = 1.1754943508222875e-38
 EXP_MAX_ARG = 88.0
 INT_MIN, INT_MAX = -(2 ** 31), 2 ** 31 - 1
@@ -239,11 +242,45 @@ def isfinite_(x) -> np.ndarray:
     return np.isfinite(_f(x))
 
 
-# ------------------------------------------------------------------ operators
+# ------------------------------------------------------------------ scene resources
+
+def tex_(texture, s) -> np.ndarray:
+    """``tex(name, s)``, given the bound texture the name resolved to."""
+    return _triple(np.moveaxis(np.asarray(texture.lookup(_f(s)), dtype=np.float64), -1, 0))
+
+
+def spline_(basis: str, t, *knots) -> np.ndarray:
+    return _spline_knots(basis, _f(t), [_f(k) for k in knots])
+
+
+def spline_color(basis: str, t, *knots) -> np.ndarray:
+    comps = [_f(k).reshape(3, -1) for k in knots]
+    return _triple(np.stack([_spline_knots(basis, _f(t), [k[c] for k in comps])
+                             for c in range(3)]))
+
+
+def _triple(x: np.ndarray) -> np.ndarray:
+    """A colour computed from uniform inputs has shape (3,); values are (3, 1) or (3, n)."""
+    return x.reshape(3, 1) if x.ndim == 1 else x
+
+
+def _spline_knots(basis: str, t: np.ndarray, knots: list[np.ndarray]) -> np.ndarray:
+    """Evaluate a float spline; knots may be uniform (scalars) or vary per sample."""
+    if all(np.ndim(k) == 0 or np.size(k) == 1 for k in knots):
+        return np.asarray(spline(basis, t, [float(np.reshape(k, -1)[0]) for k in knots]))
+    shape = np.broadcast_shapes(np.shape(t), *[np.shape(k) for k in knots])
+    tb = np.broadcast_to(t, shape).reshape(-1)
+    kb = np.stack([np.broadcast_to(k, shape).reshape(-1) for k in knots])
+    out = np.empty(tb.shape)
+    for i in range(tb.size):  # per-sample knots are rare; correctness over speed here
+        out[i] = spline(basis, tb[i:i + 1], kb[:, i])[0]
+    return out.reshape(shape)
+
+
+# ------------------------------------------------------------------ conversions
 
 def promote(value, src, dst):
     """Convert a value of type ``src`` to type ``dst`` (implicit or constructor)."""
-    from .types import Type
     if src == dst:
         return value
     if dst == Type.BOOL:
@@ -266,55 +303,74 @@ def promote(value, src, dst):
     raise TypeError(f"no conversion from {src} to {dst}")
 
 
-def unary_op(op: str, t, a):
-    from .types import Type
-    if op == "-":
-        return wrap_int(-_i(a)) if t == Type.INT else -_f(a)
-    if op == "+":
-        return a
-    if op == "!":
-        return ~(np.asarray(a) != 0)
-    raise ValueError(op)
+# Operators (the table is ``ops``): ``t`` is the type both operands have after the
+# checker's conversions (for && and || and unary !, the left/only operand's type).
+
+def add(t, a, b) -> np.ndarray:
+    return wrap_int(_i(a) + _i(b)) if t == Type.INT else _f(a) + _f(b)
 
 
-def binary_op(op: str, t, a, b):
-    """``a op b`` where both operands already have the common type ``t``."""
-    from .types import Type
-    if op in ("&&", "||"):
-        a, b = np.asarray(a) != 0, np.asarray(b) != 0
-        return (a & b) if op == "&&" else (a | b)
-    if op in ("==", "!="):
-        eq = np.asarray(a) == np.asarray(b)
-        if t.is_triple:
-            eq = eq[0] & eq[1] & eq[2]
-        return eq if op == "==" else ~eq
-    if op in ("<", "<=", ">", ">="):
-        fn = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}[op]
-        return fn(a, b)
-    if t == Type.INT:
-        a, b = _i(a), _i(b)
-        if op == "+":
-            return wrap_int(a + b)
-        if op == "-":
-            return wrap_int(a - b)
-        if op == "*":
-            return wrap_int(a * b)
-        if op == "/":
-            return idiv(a, b)
-        if op == "%":
-            return imod(a, b)
-    else:
-        a, b = _f(a), _f(b)
-        if op == "+":
-            return a + b
-        if op == "-":
-            return a - b
-        if op == "*":
-            return a * b
-        if op == "/":
-            return fdiv(a, b)
-        if op == "%":
-            return fmod_(a, b)
-        if op == "^":
-            return pow_(a, b)
-    raise ValueError(f"operator {op} on {t}")
+def sub(t, a, b) -> np.ndarray:
+    return wrap_int(_i(a) - _i(b)) if t == Type.INT else _f(a) - _f(b)
+
+
+def mul(t, a, b) -> np.ndarray:
+    return wrap_int(_i(a) * _i(b)) if t == Type.INT else _f(a) * _f(b)
+
+
+def div(t, a, b) -> np.ndarray:
+    return idiv(a, b) if t == Type.INT else fdiv(a, b)
+
+
+def rem(t, a, b) -> np.ndarray:
+    return imod(a, b) if t == Type.INT else fmod_(a, b)
+
+
+def power(t, a, b) -> np.ndarray:
+    return pow_(a, b)
+
+
+def eq(t, a, b) -> np.ndarray:
+    """Equal; triples are equal when every component is."""
+    same = np.asarray(a) == np.asarray(b)
+    return same[0] & same[1] & same[2] if t.is_triple else same
+
+
+def ne(t, a, b) -> np.ndarray:
+    return ~eq(t, a, b)
+
+
+def lt(t, a, b) -> np.ndarray:
+    return np.less(a, b)
+
+
+def le(t, a, b) -> np.ndarray:
+    return np.less_equal(a, b)
+
+
+def gt(t, a, b) -> np.ndarray:
+    return np.greater(a, b)
+
+
+def ge(t, a, b) -> np.ndarray:
+    return np.greater_equal(a, b)
+
+
+def and_(t, a, b) -> np.ndarray:
+    return (np.asarray(a) != 0) & (np.asarray(b) != 0)
+
+
+def or_(t, a, b) -> np.ndarray:
+    return (np.asarray(a) != 0) | (np.asarray(b) != 0)
+
+
+def neg(t, a) -> np.ndarray:
+    return wrap_int(-_i(a)) if t == Type.INT else -_f(a)
+
+
+def pos(t, a):
+    return a
+
+
+def not_(t, a) -> np.ndarray:
+    return ~(np.asarray(a) != 0)
