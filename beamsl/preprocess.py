@@ -6,7 +6,6 @@ copied text maps column for column, text produced by a macro maps to the macro's
 """
 from __future__ import annotations
 
-import bisect
 import os
 import re
 import stat
@@ -63,6 +62,9 @@ _COND_MID = re.compile(r"\s*#\s*(elif|else)\b")
 _COND_CLOSE = re.compile(r"\s*#\s*endif\b")
 
 
+Pos = tuple[str, int, int, int, int]  # file, line, col, end_line, end_col (1-based, end exclusive)
+
+
 class Segment(NamedTuple):
     """A run of one output line that has a single origin."""
 
@@ -96,25 +98,36 @@ class Preprocessed:
         if not self.lines:
             return (self.files[0] if self.files else "<string>", 1, 1)
         line = min(max(line, 1), len(self.lines))
-        return segment_origin(self.maps[line - 1], col - 1)
+        file, line, col, _, _ = source_range(self.maps[line - 1], col - 1, col)
+        return (file, line, col)
 
 
 def show(text: str, limit: int = 24) -> str:
-    """``text`` quoted for a message, unprintable and non-ASCII characters as U+ code points (e.g. U+00E9)."""
+    """``text`` quoted for a message, unprintable and non-ASCII characters as U+ code
+    points (e.g. U+00E9)."""
     out = "".join(c if c.isprintable() and ord(c) < 0x7f else f"U+{ord(c):04X}"
                   for c in text[:limit])
     return "'" + out + ("..." if len(text) > limit else "") + "'"
 
 
-def segment_origin(segs: tuple[Segment, ...], out_col: int) -> tuple[str, int, int]:
-    """(file, line, column) of 0-based column ``out_col`` of a line with these segments."""
-    k = 0
-    if len(segs) > 1:
-        k = max(0, bisect.bisect_right([s.out_col for s in segs], out_col) - 1)
-    s = segs[k]
-    if s.end_col:
-        return (s.file, s.line, s.col)
-    return (s.file, s.line, s.col + out_col - s.out_col)
+def source_range(segs: tuple[Segment, ...], start: int, end: int) -> Pos:
+    """Where 0-based columns ``start`` to ``end`` (exclusive) of an output line with these
+    segments come from; text that starts in one origin and ends in another keeps to its
+    first character, and macro text is its use site."""
+    if len(segs) == 1 and not segs[0].end_col:
+        s = segs[0]
+        return (s.file, s.line, s.col + start - s.out_col, s.line, s.col + end - s.out_col)
+    a = b = segs[0]
+    for s in segs:
+        if s.out_col <= start:
+            a = s
+        if s.out_col <= end - 1:
+            b = s
+    col = a.col if a.end_col else a.col + start - a.out_col
+    if b.file != a.file or b.line != a.line:
+        return (a.file, a.line, col, a.line, col + 1)
+    end_col = b.end_col if b.end_col else b.col + end - b.out_col
+    return (a.file, a.line, col, a.line, max(end_col, col + 1))
 
 
 def decode_source(data: bytes, name: str, sink: DiagnosticSink,

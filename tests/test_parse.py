@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 
 from beamsl import ast
 from beamsl.diagnostics import DiagnosticSink, SourceCache, format_diagnostic
-from beamsl.parse import ERROR_CODES, MAX_NESTING, parse_file, parse_source
+from beamsl.nesting_limit import MAX_NESTING
+from beamsl.parse import ERROR_CODES, parse_file, parse_source
 from beamsl.preprocess import decode_source
 from beamsl.types import Type
 

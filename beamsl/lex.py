@@ -1,5 +1,6 @@
 """The beamsl lexer: tokens of the preprocessed lines, each with its original position.
 
+The token types are the grammar's terminals (``grammar/beamsl.lark`` only declares them).
 Bad input does not stop the lexer: it becomes a BAD token that carries its error, and the
 parser reports it where it meets it.
 """
@@ -10,7 +11,7 @@ from typing import Any
 
 from .diagnostics import Span
 from .nesting_limit import MAX_NESTING
-from .preprocess import Preprocessed, Segment, show
+from .preprocess import Pos, Preprocessed, Segment, show, source_range
 from .types import TYPE_NAMES
 
 KEYWORDS: dict[str, str] = {
@@ -42,9 +43,6 @@ _LEX = re.compile(r"""
 _FLOAT = re.compile(r"(?:\d+\.\d*|\.\d+)(?:[eE][+-]?\d+)?[fF]?|\d+[eE][+-]?\d+[fF]?|\d+[fF]")
 _INT = re.compile(r"\d+")
 _ESCAPES = {"n": "\n", "t": "\t", "r": "\r", "\\": "\\", '"': '"', "'": "'", "0": "\0"}
-
-
-Pos = tuple[str, int, int, int, int]  # file, line, col, end_line, end_col
 
 
 class Tok:
@@ -99,23 +97,6 @@ class Lexed:
         self.closer_of: dict[int, int] = {}
 
 
-def _position(segs: tuple[Segment, ...], start: int, end: int) -> Pos:
-    if len(segs) == 1 and not segs[0].end_col:
-        s = segs[0]
-        return (s.file, s.line, s.col + start - s.out_col, s.line, s.col + end - s.out_col)
-    a = b = segs[0]
-    for s in segs:
-        if s.out_col <= start:
-            a = s
-        if s.out_col <= end - 1:
-            b = s
-    col = a.col if a.end_col else a.col + start - a.out_col
-    if b.file != a.file or b.line != a.line:
-        return (a.file, a.line, col, a.line, col + 1)
-    end_col = b.end_col if b.end_col else b.col + end - b.out_col
-    return (a.file, a.line, col, a.line, max(end_col, col + 1))
-
-
 def lex(pp: Preprocessed) -> Lexed:
     """Tokens of the preprocessed lines, ending with $END; bad input becomes BAD tokens."""
     out = Lexed()
@@ -142,7 +123,7 @@ def lex(pp: Preprocessed) -> Lexed:
             if simple:
                 where = (fname, lno, base + start, lno, base + end)
             else:
-                where = _position(segs, start, end)
+                where = source_range(segs, start, end)
             if kind == "name":
                 add(Tok(keywords.get(text, "NAME"), text, where))
             elif kind == "p":
@@ -151,7 +132,7 @@ def lex(pp: Preprocessed) -> Lexed:
                         and line[end:end + 1] == "]"):
                     ty, text, skip_to = "RMETA", "]]", end + 1
                     where = (fname, lno, base + start, lno, base + end + 1) if simple else \
-                        _position(segs, start, end + 1)
+                        source_range(segs, start, end + 1)
                 t = Tok(ty, text, where)
                 add(t)
                 if ty in OPENERS:
@@ -188,10 +169,11 @@ def _literal_token(kind: str | None, text: str, where: Pos, segs: tuple[Segment,
         value, bad = _decode_string(text)
         if value is None:
             return Tok("BAD", ("E006", f"unknown escape sequence {show(text[bad:bad + 2])} in a "
-                                       "string"), _position(segs, start + bad, start + bad + 2))
+                                       "string"),
+                       source_range(segs, start + bad, start + bad + 2))
         return Tok("STRING", value, where)
     if kind == "ustr":
         return Tok("BAD", ("E003", "unterminated string: no closing '\"' on this line"),
-                   _position(segs, start, start + 1))
+                   source_range(segs, start, start + 1))
     return Tok("BAD", ("E004", f"unexpected character {show(text[:1])}"),
-               _position(segs, start, start + 1))
+               source_range(segs, start, start + 1))

@@ -1,24 +1,126 @@
-"""Tree-to-AST callbacks: the LALR parser runs them at each reduction, children in, node out.
+"""The grammar ``grammar/beamsl.lark`` as a quick-to-run LALR table, and the tree builder
+its reductions call.
 
-Constructs that parse but are not in the language (unbounded loops, assigning to a value,
-shader parameters without defaults, literals out of range) are reported here, to the sink
-set by ``reporting_to``.
+lark builds the table (cached on disk); beamsl feeds it its own tokens, so the lark lexer
+is a placeholder, and runs the automaton itself (``parse.RecoveringParser``), calling an
+:class:`AstBuilder` at each reduction: no parse tree is built and nothing recurses on the
+input's nesting.  Constructs that parse but are not in the language (unbounded loops,
+assigning to a value, shader parameters without defaults, literals out of range) are
+reported by the builder.
 """
 from __future__ import annotations
 
-import contextvars
-from contextlib import contextmanager
-from typing import Any, Iterator
+from typing import Any, Callable, Iterable, Sequence
 
-from lark import Transformer
+from lark import Lark, Tree
+from lark.lexer import Lexer
+from lark.parse_tree_builder import ParseTreeBuilder
+from lark.parsers.lalr_analysis import Shift
 
 from . import ast
-from .diagnostics import DiagnosticSink, Note, Span
-from .lexer import Pos, Tok, tok_span
-from .preprocess import show
+from .diagnostics import DiagnosticSink, Span
+from .lex import Tok, tok_span
+from .paths import GRAMMAR_DIR, cache_subdir
+from .preprocess import Pos, show
 from .shader_kinds import SHADER_KINDS
 from .types import TYPE_NAMES
 
+
+class _TokenListLexer(Lexer):
+    """Lark needs a lexer class; beamsl drives the LALR tables with its own tokens."""
+
+    def __init__(self, lexer_conf: Any) -> None:
+        pass
+
+    def lex(self, lexer_state: Any, parser_state: Any) -> Iterable[Any]:
+        return iter(())
+
+
+class LalrTables:
+    """lark's LALR table in a form that is quick to run: states are list indices; per state,
+    a terminal or rule name maps to a next state (an int: shift or goto) or a reduction
+    (size, rule name, index of its callback in :meth:`callbacks`, or None for rules that
+    only pass their one child up)."""
+
+    def __init__(self, lark: Lark) -> None:
+        conf = lark.parse_interactive(None).parser_state.parse_conf
+        ids = {state: k for k, state in enumerate(conf.states)}
+        self.rules = list(lark.rules)
+        rule_ids = {rule: k for k, rule in enumerate(self.rules)}
+        # lark's own wrapping of the callbacks: optional parts as None, _rules inlined, ?rules
+        self._wrapping = ParseTreeBuilder(self.rules, Tree,
+                                          maybe_placeholders=lark.options.maybe_placeholders)
+        self.start = ids[conf.start_state]
+        self.end = ids[conf.end_state]
+        self.actions: list[dict[str, Any]] = []
+        for row in conf.states.values():
+            out: dict[str, Any] = {}
+            for sym, (action, arg) in row.items():
+                if action is Shift:
+                    out[sym] = ids[arg]
+                else:
+                    passthrough = (arg.options.expand1 and arg.alias is None
+                                   and len(arg.expansion) == 1 and not arg.options.empty_indices
+                                   and not arg.expansion[0].is_term)
+                    out[sym] = (len(arg.expansion), arg.origin.name,
+                                None if passthrough else rule_ids[arg])
+            self.actions.append(out)
+
+    def callbacks(self, builder: AstBuilder) -> list[Callable[[list], Any]]:
+        """The reductions' callbacks for one parse, calling ``builder``'s methods (a rule
+        with no method of its own makes a lark Tree, which its parent inlines)."""
+        made = self._wrapping.create_callback(builder)
+        return [made[rule] for rule in self.rules]
+
+    def accepted(self, stack: list, types: Sequence[str]) -> int:
+        """How many of ``types`` the automaton in configuration ``stack`` accepts in a row."""
+        actions = self.actions
+        stack = list(stack)
+        for n, t in enumerate(types):
+            while True:
+                act = actions[stack[-1]].get(t)
+                if act is None:
+                    return n
+                if act.__class__ is int:
+                    if t == "$END":
+                        return n + 1
+                    stack.append(act)
+                    break
+                size = act[0]
+                if size:
+                    del stack[-size:]
+                stack.append(actions[stack[-1]][act[1]])
+                if t == "$END" and stack[-1] == self.end:
+                    return n + 1
+        return len(types)
+
+
+_TABLES: LalrTables | None = None
+
+
+def _cache_file() -> str | None:
+    # lark checks the grammar's and its own version's hash on load and rebuilds on any
+    # mismatch or unreadable (say half-written) file
+    folder = cache_subdir()
+    return str(folder / "grammar-lalr.cache") if folder is not None else None
+
+
+def lalr_tables() -> LalrTables:
+    """The LALR table of ``grammar/beamsl.lark``, built on first use (cached on disk)."""
+    global _TABLES
+    if _TABLES is None:
+        path = str(GRAMMAR_DIR / "beamsl.lark")
+        options: dict[str, Any] = dict(parser="lalr", lexer=_TokenListLexer, strict=True)
+        cache = _cache_file()
+        try:
+            lark = Lark.open(path, cache=cache if cache else False, **options)
+        except OSError:
+            lark = Lark.open(path, **options)
+        _TABLES = LalrTables(lark)
+    return _TABLES
+
+
+# ---------------------------------------------------------------- the tree builder
 
 def _first(x: Any) -> Pos | None:
     if isinstance(x, Tok):
@@ -89,53 +191,41 @@ _F32_OVERFLOW = 2.0 ** 128 - 2.0 ** 103  # from here on, rounding to float32 giv
 _F32_ZERO = 2.0 ** -150  # up to here, rounding to float32 gives zero (ties go to even)
 
 
-class _Ctx:
-    def __init__(self, sink: DiagnosticSink) -> None:
-        self.sink = sink
-        self.no_default: dict[int, Span] = {}  # id(ShaderParam) -> where its name is
-        self.int_min: dict[int, ast.Literal] = {}  # id -> 2147483648 not yet negated
-
-    def report_pending(self) -> None:
-        for lit in self.int_min.values():
-            _int_range_error(lit.span)
-        self.int_min.clear()
-
-
-_CTX: contextvars.ContextVar[_Ctx] = contextvars.ContextVar("beamsl_parse_ctx")
-
-
-def _error(code: str, message: str, span: Span, notes: list[Note] | None = None) -> None:
-    _CTX.get().sink.error(code, message, span, notes)
-
-
-def _int_range_error(span: Span) -> None:
-    _error("E008", "integer literal out of range for int (32-bit): ints run from "
-                   "-2147483648 to 2147483647", span)
-
-
 def _as_stmt(x: Any) -> ast.Stmt:
     if isinstance(x, Decls):
         return ast.Block(list(x), span=_span(list(x)))
     return x
 
 
-@contextmanager
-def reporting_to(sink: DiagnosticSink) -> Iterator[None]:
-    """Send the errors the callbacks find to ``sink`` while the block runs."""
-    ctx = _Ctx(sink)
-    token = _CTX.set(ctx)
-    try:
-        yield
-        ctx.report_pending()
-    finally:
-        _CTX.reset(token)
-
-
 _FOR_FORM = "for (int i = A; i < B; i += C)"
 
 
-class AstBuilder(Transformer):
-    """Callbacks the LALR parser runs at each reduction: children in, AST node out."""
+class AstBuilder:
+    """The tree builder of one parse: the LALR driver calls a method of it at each
+    reduction (the rule's name, children in, AST node out; see ``LalrTables.callbacks``).
+
+    Constructs that parse but are not in the language are reported to ``sink`` here; a
+    shader parameter without a default and 2147483648 wait for what follows them, so
+    :meth:`finish` reports the literals still waiting at the end.
+    """
+
+    def __init__(self, sink: DiagnosticSink) -> None:
+        self.sink = sink
+        self.no_default: dict[int, Span] = {}  # id(ShaderParam) -> where its name is
+        self.int_min: dict[int, ast.Literal] = {}  # id -> 2147483648 not yet negated
+
+    def finish(self) -> None:
+        """Report the 2147483648s that no unary minus took."""
+        for lit in self.int_min.values():
+            self._int_range_error(lit.span)
+        self.int_min.clear()
+
+    def _error(self, code: str, message: str, span: Span) -> None:
+        self.sink.error(code, message, span)
+
+    def _int_range_error(self, span: Span) -> None:
+        self._error("E008", "integer literal out of range for int (32-bit): ints run from "
+                            "-2147483648 to 2147483647", span)
 
     # ---- expressions
     def name(self, c: list) -> ast.Expr:
@@ -145,9 +235,9 @@ class AstBuilder(Transformer):
         value = int(c[0].value)
         lit = ast.Literal(value, span=tok_span(c[0]))
         if value == INT_MAX + 1:  # fine as the operand of unary minus, an error otherwise
-            _CTX.get().int_min[id(lit)] = lit
+            self.int_min[id(lit)] = lit
         elif value > INT_MAX:
-            _int_range_error(lit.span)
+            self._int_range_error(lit.span)
             lit.value = 0
         return lit
 
@@ -156,13 +246,13 @@ class AstBuilder(Transformer):
         value = float(text.rstrip("fF"))
         lit = ast.Literal(value, span=tok_span(c[0]))
         if value >= _F32_OVERFLOW:
-            _error("E007", f"float literal {show(text)} is too large for a float: the largest "
-                           "float (32-bit) is about 3.4028235e38", lit.span)
+            self._error("E007", f"float literal {show(text)} is too large for a float: the "
+                                "largest float (32-bit) is about 3.4028235e38", lit.span)
             lit.value = 0.0
         elif 0.0 < value <= _F32_ZERO:
-            _error("E009", f"float literal {show(text)} is too small for a float: it would round "
-                           "to 0 in 32 bits (the smallest positive float is about 1.4e-45); "
-                           "write 0.0 if zero is meant", lit.span)
+            self._error("E009", f"float literal {show(text)} is too small for a float: it "
+                                "would round to 0 in 32 bits (the smallest positive float is "
+                                "about 1.4e-45); write 0.0 if zero is meant", lit.span)
             lit.value = 0.0
         return lit
 
@@ -174,8 +264,8 @@ class AstBuilder(Transformer):
 
     def paren(self, c: list) -> ast.Expr:
         inner = c[1]
-        if _CTX.get().int_min.pop(id(inner), None) is not None:  # -(2147483648) is not INT_MIN
-            _int_range_error(inner.span)
+        if self.int_min.pop(id(inner), None) is not None:  # -(2147483648) is not INT_MIN
+            self._int_range_error(inner.span)
         inner.span = _span(c)
         return inner
 
@@ -184,8 +274,8 @@ class AstBuilder(Transformer):
 
     def construct(self, c: list) -> ast.Expr:
         if c[0].value == "void":
-            _error("E019", "'void' is not a value type: there is no void(...) constructor",
-                   tok_span(c[0]))
+            self._error("E019", "'void' is not a value type: there is no void(...) "
+                                "constructor", tok_span(c[0]))
             return ast.Literal(0, span=_span(c))
         return ast.Construct(TYPE_NAMES[c[0].value], list(c[2] or []), span=_span(c))
 
@@ -197,7 +287,7 @@ class AstBuilder(Transformer):
 
     def unop(self, c: list) -> ast.Expr:
         operand = c[1]
-        if c[0].type == "MINUS" and _CTX.get().int_min.pop(id(operand), None) is not None:
+        if c[0].type == "MINUS" and self.int_min.pop(id(operand), None) is not None:
             return ast.Literal(-(INT_MAX + 1), span=_span(c))
         return ast.Unary(c[0].value, operand, span=_span(c))
 
@@ -236,8 +326,8 @@ class AstBuilder(Transformer):
     def assign(self, c: list) -> ast.Stmt:
         target, op, value = c
         if not isinstance(target, (ast.Name, ast.Member, ast.Index)):
-            _error("E016", "cannot assign to this expression: the target must be a variable, "
-                           "a component (c.r) or an element (c[1])", target.span)
+            self._error("E016", "cannot assign to this expression: the target must be a "
+                                "variable, a component (c.r) or an element (c[1])", target.span)
             return ast.Block([], span=_span(c))
         return ast.Assign(target, op.value, value, span=_span(c))
 
@@ -245,8 +335,9 @@ class AstBuilder(Transformer):
         op, target = (c[1], c[0]) if isinstance(c[1], Tok) else (c[0], c[1])
         span = _span(c)
         if not isinstance(target, (ast.Name, ast.Member, ast.Index)):
-            _error("E016", f"cannot apply '{op.value}' to this expression: the target must be a "
-                           "variable, a component (c.r) or an element (c[1])", target.span)
+            self._error("E016", f"cannot apply '{op.value}' to this expression: the target "
+                                "must be a variable, a component (c.r) or an element (c[1])",
+                        target.span)
             return ast.Block([], span=span)
         return ast.Assign(target, "+=" if op.type == "INC" else "-=",
                           ast.Literal(1, span=tok_span(op)), span=span)
@@ -284,23 +375,25 @@ class AstBuilder(Transformer):
         elif step is None:
             problem = "the loop needs a step"
         if problem is not None:
-            _error("E015", f"malformed for loop: {problem}; write {_FOR_FORM}", tok_span(c[0]))
+            self._error("E015", f"malformed for loop: {problem}; write {_FOR_FORM}",
+                        tok_span(c[0]))
             return ast.Block([], span=span)
         if not isinstance(step, ast.Assign):
             return ast.Block([], span=span)  # the step's own error was reported
         return ast.For(init[0], cond, step, body, span=span)
 
     def _unbounded(self, c: list) -> ast.Stmt:
-        _error("E014", f"unbounded loops are not allowed: use {_FOR_FORM} with constant bounds",
-               tok_span(c[0]))
+        self._error("E014", f"unbounded loops are not allowed: use {_FOR_FORM} with constant "
+                            "bounds", tok_span(c[0]))
         return ast.Block([], span=_span(c))
 
     while_stmt = _unbounded
     do_stmt = _unbounded
 
     def jump_stmt(self, c: list) -> ast.Stmt:
-        _error("E014", f"'{c[0].value}' is not allowed: loops always run their whole constant "
-                       f"trip count ({_FOR_FORM}); use if inside the body", tok_span(c[0]))
+        self._error("E014", f"'{c[0].value}' is not allowed: loops always run their whole "
+                            f"constant trip count ({_FOR_FORM}); use if inside the body",
+                    tok_span(c[0]))
         return ast.Block([], span=_span(c))
 
     # ---- declarations
@@ -333,30 +426,30 @@ class AstBuilder(Transformer):
         param = ast.ShaderParam(ty.value, nm.value, default, meta,
                                 is_attribute=bool(_toks(c, "ATTRIBUTE")), span=span)
         if missing:  # reported with the shader, which may turn out not to be one
-            _CTX.get().no_default[id(param)] = tok_span(nm)
+            self.no_default[id(param)] = tok_span(nm)
         return param
 
     def shader(self, c: list) -> ast.ShaderDecl:
         kind = c[0].value
         params = [p for p in c if isinstance(p, ast.ShaderParam)]
-        no_default = _CTX.get().no_default
+        no_default = self.no_default
         if kind not in SHADER_KINDS:
             known = ", ".join(sorted(SHADER_KINDS))
-            _error("E018", f"'{kind}' is neither a type nor a shader kind (shader kinds: {known})",
-                   tok_span(c[0]))
+            self._error("E018", f"'{kind}' is neither a type nor a shader kind (shader kinds: "
+                                f"{known})", tok_span(c[0]))
         else:
             for p in params:
                 if id(p) in no_default:
-                    _error("E017", f"shader parameter '{p.name}' needs a default value "
-                                   f"({p.type_name} {p.name} = ...)", no_default[id(p)])
+                    self._error("E017", f"shader parameter '{p.name}' needs a default value "
+                                        f"({p.type_name} {p.name} = ...)", no_default[id(p)])
         return ast.ShaderDecl(kind, c[1].value, params, c[-1], span=_span(c))
 
     def const_decl(self, c: list) -> ast.ConstDecl:
         return ast.ConstDecl(c[1].value, c[2].value, c[4], span=_span(c))
 
     def global_var(self, c: list) -> ast.ConstDecl | None:
-        _error("E020", f"top-level variables must be constants: write 'const {c[0].value} "
-                       f"{c[1].value} = ...;'", _span(c[:2]))
+        self._error("E020", f"top-level variables must be constants: write 'const "
+                            f"{c[0].value} {c[1].value} = ...;'", _span(c[:2]))
         if len(c) > 3:
             return ast.ConstDecl(c[0].value, c[1].value, c[3], span=_span(c))
         return None
