@@ -7,7 +7,7 @@ them in.  Nodes are plain mutable dataclasses so passes can rewrite them in plac
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any, Callable, ClassVar, Iterator, Union
 
 from .diagnostics import NO_SPAN, Span
 from .types import Rate, Type
@@ -15,6 +15,11 @@ from .types import Rate, Type
 
 @dataclass(eq=False)
 class Node:
+    # the fields holding child nodes (a node or a list of nodes), in source order: the one
+    # description of the tree's shape that every walker reads (``children``, ``walk``,
+    # ``replace_children``)
+    CHILDREN: ClassVar[tuple[str, ...]] = ()
+
     span: Span = field(default=NO_SPAN, kw_only=True)
 
 
@@ -42,12 +47,14 @@ class Name(Expr):
 
 @dataclass(eq=False)
 class Unary(Expr):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("operand",)
     op: str  # "-", "+", "!"
     operand: Expr
 
 
 @dataclass(eq=False)
 class Binary(Expr):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("left", "right")
     op: str  # + - * / % ^ == != < <= > >= && ||
     left: Expr
     right: Expr
@@ -55,6 +62,7 @@ class Binary(Expr):
 
 @dataclass(eq=False)
 class Ternary(Expr):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("cond", "then", "other")
     cond: Expr
     then: Expr
     other: Expr
@@ -65,6 +73,7 @@ class Call(Expr):
     """A call of a builtin or a user function.  ``ref`` is set by the checker to a
     ``builtins.Overload`` or a ``FunctionDecl``."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("args",)
     name: str
     args: list[Expr]
     ref: Any = None
@@ -74,6 +83,7 @@ class Call(Expr):
 class Construct(Expr):
     """``color(r, g, b)``, ``vector(x)``, ``float(i)``, ``int(x)``..."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("args",)
     target: Type
     args: list[Expr]
 
@@ -82,6 +92,7 @@ class Construct(Expr):
 class Member(Expr):
     """Component access ``c.r``, ``v.x``; ``index`` is set by the checker."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("obj",)
     obj: Expr
     field: str
     index: int = -1
@@ -91,6 +102,7 @@ class Member(Expr):
 class Index(Expr):
     """``c[i]`` on a colour or vector (i folded to a constant 0..2 by the checker)."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("obj", "index_expr")
     obj: Expr
     index_expr: Expr
 
@@ -119,6 +131,7 @@ class Stmt(Node):
 
 @dataclass(eq=False)
 class VarDecl(Stmt):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("init",)
     type_name: str
     name: str
     init: Expr | None
@@ -129,6 +142,7 @@ class VarDecl(Stmt):
 class Assign(Stmt):
     """``target op= value``; target is a Name, Member or Index. op is "=", "+=", ..."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("target", "value")
     target: Expr
     op: str
     value: Expr
@@ -136,16 +150,19 @@ class Assign(Stmt):
 
 @dataclass(eq=False)
 class ExprStmt(Stmt):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("expr",)
     expr: Expr
 
 
 @dataclass(eq=False)
 class Block(Stmt):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("body",)
     body: list[Stmt]
 
 
 @dataclass(eq=False)
 class If(Stmt):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("cond", "then", "other")
     cond: Expr
     then: Stmt
     other: Stmt | None
@@ -159,6 +176,7 @@ class For(Stmt):
     constants, and ``trip_count`` records the proven bound.
     """
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("init", "cond", "step", "body")
     init: VarDecl
     cond: Expr
     step: Assign
@@ -168,6 +186,7 @@ class For(Stmt):
 
 @dataclass(eq=False)
 class Return(Stmt):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("value",)
     value: Expr | None
 
 
@@ -177,6 +196,7 @@ class Return(Stmt):
 class Metadata(Node):
     """One ``[[ type name = value ]]`` entry; ``value`` is a folded Python value."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("value_expr",)
     type_name: str
     name: str
     value_expr: Expr | None
@@ -187,6 +207,7 @@ class Metadata(Node):
 class ShaderParam(Node):
     """A shader parameter; ``attribute`` parameters are bound per beam by name."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("default", "metadata")
     type_name: str
     name: str
     default: Expr
@@ -215,6 +236,7 @@ class FuncParam(Node):
 
 @dataclass(eq=False)
 class FunctionDecl(Node):
+    CHILDREN: ClassVar[tuple[str, ...]] = ("params", "body")
     ret_type_name: str
     name: str
     params: list[FuncParam]
@@ -227,6 +249,7 @@ class FunctionDecl(Node):
 class ShaderDecl(Node):
     """``shader NAME(params) { body }``. ``kind`` names an entry of shader_kinds."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("params", "body")
     kind: str
     name: str
     params: list[ShaderParam]
@@ -238,6 +261,7 @@ class ShaderDecl(Node):
 class ConstDecl(Node):
     """A top-level ``const float NAME = expr;``."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("value_expr",)
     type_name: str
     name: str
     value_expr: Expr
@@ -251,6 +275,7 @@ TopLevel = Union[FunctionDecl, ShaderDecl, ConstDecl]
 class Program(Node):
     """A translation unit after preprocessing: user functions, consts and one shader."""
 
+    CHILDREN: ClassVar[tuple[str, ...]] = ("items",)
     items: list[TopLevel]
     main_file: str = "<string>"
     files: list[str] = field(default_factory=list)
@@ -271,21 +296,33 @@ class Program(Node):
         return [it for it in self.items if isinstance(it, ConstDecl)]
 
 
-def walk(node: Any):
-    """Yield ``node`` and every AST node below it, depth first."""
-    stack = [node]
+def children(node: Node) -> list[Node]:
+    """The child nodes of ``node``, in source order."""
+    out: list[Node] = []
+    for name in node.CHILDREN:
+        val = getattr(node, name)
+        if isinstance(val, list):
+            out.extend(val)
+        elif val is not None:
+            out.append(val)
+    return out
+
+
+def replace_children(node: Node, fn: Callable[[Node], Node]) -> None:
+    """Replace each child ``c`` of ``node`` by ``fn(c)``, in source order (a list field gets
+    a new list)."""
+    for name in node.CHILDREN:
+        val = getattr(node, name)
+        if isinstance(val, list):
+            setattr(node, name, [fn(c) for c in val])
+        elif val is not None:
+            setattr(node, name, fn(val))
+
+
+def walk(node: Node | list[Node]) -> Iterator[Node]:
+    """Yield ``node`` and every AST node below it, depth first, in source order."""
+    stack = list(reversed(node)) if isinstance(node, list) else [node]
     while stack:
         n = stack.pop()
-        if isinstance(n, list):
-            stack.extend(reversed(n))
-            continue
-        if not isinstance(n, Node):
-            continue
         yield n
-        children = []
-        for name, val in vars(n).items():
-            if name in ("span", "type", "rate", "ref", "symbol", "decl"):
-                continue
-            if isinstance(val, (Node, list)):
-                children.append(val)
-        stack.extend(reversed(children))
+        stack.extend(reversed(children(n)))

@@ -10,18 +10,6 @@ from .diagnostics import DiagnosticSink
 
 MAX_NESTING = 256
 
-_CHILDREN: dict[type, tuple[str, ...]] = {
-    ast.Unary: ("operand",), ast.Binary: ("left", "right"), ast.Ternary: ("cond", "then", "other"),
-    ast.Call: ("args",), ast.Construct: ("args",), ast.Member: ("obj",),
-    ast.Index: ("obj", "index_expr"), ast.VarDecl: ("init",), ast.Assign: ("target", "value"),
-    ast.ExprStmt: ("expr",), ast.Block: ("body",), ast.If: ("cond", "then", "other"),
-    ast.For: ("init", "cond", "step", "body"), ast.Return: ("value",),
-    ast.FunctionDecl: ("params", "body"), ast.ShaderDecl: ("params", "body"),
-    ast.ShaderParam: ("default", "metadata"), ast.Metadata: ("value_expr",),
-    ast.ConstDecl: ("value_expr",), ast.Literal: (), ast.Name: (), ast.FuncParam: (),
-}
-
-
 def _placeholder(node: ast.Node) -> ast.Node:
     if isinstance(node, ast.Expr):
         return ast.Literal(0, span=node.span)
@@ -37,27 +25,24 @@ def limit_nesting(items: list, sink: DiagnosticSink, reported: bool) -> None:
     todo: list[tuple[ast.Node, int]] = [(it, -1) for it in items]
     while todo:
         node, depth = todo.pop()
-        fields = _CHILDREN.get(type(node))
-        if fields is None:
-            fields = tuple(k for k, v in vars(node).items() if isinstance(v, (ast.Node, list))
-                           and k not in ("span", "type", "rate", "ref", "symbol", "decl"))
-        for f in fields:
-            val = getattr(node, f)
+        # a declaration's body is at its own level, its parameters one below
+        single = depth + (0 if isinstance(node, (ast.FunctionDecl, ast.ShaderDecl)) else 1)
+        # in place and without a call per child: a 1 MB file has a million nodes
+        for name in node.CHILDREN:
+            val = getattr(node, name)
             if isinstance(val, list):
                 for k, child in enumerate(val):
-                    if isinstance(child, ast.Node):
-                        if _nest_check(child, depth + 1, sink, reported):
-                            reported = True
-                            val[k] = _placeholder(child)
-                        else:
-                            todo.append((child, depth + 1))
-            elif isinstance(val, ast.Node):
-                d = depth + (0 if isinstance(node, (ast.FunctionDecl, ast.ShaderDecl)) else 1)
-                if _nest_check(val, d, sink, reported):
+                    if _nest_check(child, depth + 1, sink, reported):
+                        reported = True
+                        val[k] = _placeholder(child)
+                    else:
+                        todo.append((child, depth + 1))
+            elif val is not None:
+                if _nest_check(val, single, sink, reported):
                     reported = True
-                    setattr(node, f, _placeholder(val))
+                    setattr(node, name, _placeholder(val))
                 else:
-                    todo.append((val, d))
+                    todo.append((val, single))
 
 
 def _nest_check(child: ast.Node, depth: int, sink: DiagnosticSink, reported: bool) -> bool:
