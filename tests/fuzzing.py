@@ -1423,6 +1423,9 @@ def judge_cli(rc: int | None, stdout: str, stderr: str, probe: Probe) -> str:
         if not errors:
             raise Finding("exit 1 without an error line", _clip(text))
         for ln in errors:
+            m = re.match(r"(.+?): error\[E\d+\]: ", ln)
+            if m and m.group(1) in probe.places:   # a diagnostic about the file as a whole
+                continue
             problem = location_problem(ln, probe)
             if problem:
                 raise Finding(problem + " (CLI)", _clip(ln))
