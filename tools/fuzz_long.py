@@ -53,6 +53,7 @@ class Tally:
     def __init__(self) -> None:
         self.kinds: dict[str, Counter] = defaultdict(Counter)
         self.bugs: dict[str, list[Outcome]] = defaultdict(list)
+        self.confirmed: dict[str, int] = {}   # bug class -> inputs that were bugs again
         self.slowest: list[Outcome] = []
         self.seconds: dict[str, list[float]] = defaultdict(list)
         self.n = 0
@@ -85,6 +86,15 @@ def _cell(text: str, n: int = 160) -> str:
 def _median(xs: list[float]) -> float:
     xs = sorted(xs)
     return xs[len(xs) // 2] if xs else 0.0
+
+
+def confirm(t: Tally, jobs: int, keep: Path) -> None:
+    """Run every bug input once more: a class's count of inputs that were bugs again (a
+    hang on a loaded machine may not be one on the second try)."""
+    cases = sorted(CaseId(o.kind, o.seed, o.index) for items in t.bugs.values() for o in items)
+    again = {o.case: o for o in fuzzing.run_plan(cases, jobs=jobs, keep=keep / "rerun")}
+    for bug, items in t.bugs.items():
+        t.confirmed[bug] = sum(1 for o in items if again[o.case].status == "bug")
 
 
 def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
@@ -120,6 +130,9 @@ def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
         "\"beamsl bug\" message, a refusal that does not name the file and the key or line, "
         "or a hostile file name that changes the tokens of the generated C.",
         "",
+        "Every bug input was run once more; \"again\" counts those that were bugs the "
+        "second time too.",
+        "",
         "| kind | inputs | ok | refused | bugs | median s | slowest s | total s |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
@@ -134,11 +147,12 @@ def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
                  f"**{tot['bug']}** | | | {sum(sum(v) for v in t.seconds.values()):.0f} |")
     lines += ["", f"## Bugs by class ({len(t.bugs)})", ""]
     if t.bugs:
-        lines += ["| class | inputs | first input | what it said |", "|---|---:|---|---|"]
+        lines += ["| class | inputs | again | first input | what it said |",
+                  "|---|---:|---:|---|---|"]
         for bug, items in sorted(t.bugs.items(), key=lambda kv: (-len(kv[1]), kv[0])):
             first = min(items, key=lambda o: o.index)
-            lines.append(f"| {_cell(bug, 120)} | {len(items)} | `{first.case}` | "
-                         f"{_cell(first.detail)} |")
+            lines.append(f"| {_cell(bug, 120)} | {len(items)} | {t.confirmed.get(bug, '')} | "
+                         f"`{first.case}` | {_cell(first.detail)} |")
     else:
         lines.append("None.")
     lines += ["", "## Slowest inputs", "", "| input | s | outcome | mutations |",
@@ -186,7 +200,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                   file=sys.stderr, flush=True)
 
     fuzzing.run_plan(cases, jobs=args.jobs, keep=bugs, on_outcome=progress)
-    text = report(tally, args, time.monotonic() - t0)
+    wall = time.monotonic() - t0
+    print(tally.line() + "; running the bug inputs again", file=sys.stderr, flush=True)
+    confirm(tally, args.jobs, bugs)
+    text = report(tally, args, wall)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(text, encoding="utf-8")
     (bugs / "report.md").write_text(text, encoding="utf-8")
