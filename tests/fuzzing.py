@@ -341,11 +341,7 @@ def pick_source(rng: random.Random) -> tuple[str, str]:
 
 
 def _vocabulary() -> dict[str, list[str]]:
-    from beamsl import builtins, shader_kinds
-    try:
-        from beamsl import lex
-    except ImportError:   # before the lexer module's rename
-        from beamsl import lexer as lex  # type: ignore[no-redef]
+    from beamsl import builtins, lex, shader_kinds
     kind = shader_kinds.SHADER_KINDS["shader"]
     return {
         "keyword": sorted(lex.KEYWORDS),
