@@ -98,7 +98,7 @@ class CheckResult:
     builtins_used: list[str] = field(default_factory=list)
     functions_used: list[str] = field(default_factory=list)
     globals_used: list[str] = field(default_factory=list)
-    writes_radiance: bool = False
+    writes_override: bool = False  # the body writes the kind's override output
 
 
 def _type_of(name: str) -> Type | None:
@@ -156,7 +156,7 @@ class Checker:
             builtins_used=sorted(set().union(*(c.builtins for c in used))),
             functions_used=[f.name for f in self.program.functions if f.used],
             globals_used=sorted(set().union(*(c.globals for c in used))),
-            writes_radiance="radiance" in self.shader.outputs_written)
+            writes_override=kind.overridden(self.shader.outputs_written))
 
     # ------------------------------------------------------------ declarations
     def _declare_builtins(self) -> None:
@@ -291,12 +291,12 @@ class Checker:
         for p in sh.params:
             if p.symbol is not None and id(p.symbol) not in self.used_symbols:
                 self.sink.warning("W002", f"shader parameter '{p.name}' is never used", p.span)
-        if "radiance" in sh.outputs_written:
-            others = sorted(sh.outputs_written & {"ft", "fb", "fe", "ff"})
+        if self.kind.overridden(sh.outputs_written):
+            others = sorted(sh.outputs_written & set(self.kind.factors))
             if others:
-                self.sink.warning("W007", "radiance is written, so the product "
-                                  f"ft*fb*fe*ff is not used ({', '.join(others)} assigned)",
-                                  sh.span)
+                self.sink.warning("W007", f"{self.kind.override} is written, so the product "
+                                  f"{'*'.join(self.kind.factors)} is not used "
+                                  f"({', '.join(others)} assigned)", sh.span)
         self._lower_outputs(sh, scope)
         self.scope = self.root
 
@@ -309,7 +309,7 @@ class Checker:
                     inits.append(self._init_stmt(o.name, A.Literal(0.0, type=Type.FLOAT,
                                                                    rate=Rate.CONSTANT), scope))
                 continue
-            if o.name == "radiance" or "radiance" in sh.outputs_written:
+            if self.kind.overridden(sh.outputs_written):
                 continue
             if _defined_before_read(sh.body.body, o.name):
                 continue
@@ -536,8 +536,10 @@ class Checker:
         fn = self.ctx.decl
         if fn is None:
             if st.value is not None:
-                self.sink.error("E117", "a shader body returns no value (assign to ft, fb, fe, "
-                                "ff or radiance instead)", st.span)
+                names = [o.name for o in self.kind.outputs]
+                outputs = ", ".join(names[:-1]) + " or " * (len(names) > 1) + names[-1]
+                self.sink.error("E117", f"a shader body returns no value (assign to {outputs} "
+                                "instead)", st.span)
             return
         if st.value is None:
             if fn.ret_type not in (Type.VOID, None):

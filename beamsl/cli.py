@@ -239,14 +239,17 @@ def cmd_compile(args: argparse.Namespace) -> int:
         values: dict[str, Any] = {}
         scene: dict[str, Any] = {}
         if args.scene:
-            from .render import resolve_params, scene_globals
+            from .bind import resolve_params, scene_globals
             from .scene import load_scene
             sc = load_scene(args.scene, {"shader": args.file}, access=_access(args, args.scene))
             values = resolve_params(sh, {**sc.params, **_params(args.param)})
             scene = scene_globals(sc.medium, sc.options)
         elif args.param:
-            from .render import resolve_params
-            values = resolve_params(sh, _params(args.param))
+            from .bind import resolve_params
+            try:
+                values = resolve_params(sh, _params(args.param))
+            except BeamslError as exc:
+                raise BeamslError(f"{exc.message} (from --param)", args.file) from None
         interactive = {p.name for p in sh.decl.params if p.interactive}
         spec = Specialisation({k: v for k, v in values.items() if k not in interactive},
                               scene, interactive)
@@ -339,7 +342,7 @@ def _explain_nan(scene: Any, res: Any, args: argparse.Namespace) -> str:
     import numpy as np
     if args.backend == "opencl" and "nan_pixel" in res.stats:
         from .debugnan import explain_nan
-        from .render import RenderOptions
+        from .bind import RenderOptions
         opts = RenderOptions(**{**vars(scene.options), "device": args.device})
         rep = explain_nan(scene.shader, scene.beams, scene.camera, scene.medium,
                           scene.params, scene.textures, opts, result=res,

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 from . import ast as A
 from . import builtins as bi
 from . import ops
 from .c_text import c_comment_text
 from .diagnostics import CompileError, Diagnostic, Span
-from .optimise import value_rates
+from .analysis import constant_literal
 from .paths import RUNTIME_DIR
 from .semantics import LUMA
 from .shader_kinds import ShaderKind
@@ -58,17 +58,27 @@ def flit(x: float) -> str:
     return f"{s}f" if not s.startswith("-") else f"({s}f)"
 
 
-class CodeGen:
-    SAMPLE_GLOBALS = {"u": "s_u", "v": "g_v", "z": "s.z", "theta": "s.theta",
-                      "cos_theta": "s.cos_theta", "sin_theta": "s.sin_theta",
-                      "inv_sin_theta": "s.inv_sin_theta", "chord": "s.chord"}
+# a global's C expression per component, and whether it varies per lane
+GlobalC = tuple[tuple[str, ...], bool]
 
+
+def output_c_names(name: str, t: Type) -> list[str]:
+    """The kernel's variables holding output ``name``, one per component."""
+    return [f"o_{name}_{c}" for c in "rgb"] if t.is_triple else [f"o_{name}"]
+
+
+class CodeGen:
     def __init__(self, body: A.Block, shader: A.ShaderDecl, kind: ShaderKind,
+                 rates: Mapping[int, Rate], globals_c: Mapping[str, GlobalC],
                  texture_index: dict[str, tuple[int, int, int]] | None = None) -> None:
+        """``rates``: ``analysis.value_rates(body)``, the rate of each local; ``globals_c``:
+        how the kernel that runs the shader spells the globals it computes itself (any
+        other global is a scene value, passed as an argument)."""
         self.body = body
         self.shader = shader
         self.kind = kind
-        self.rates = value_rates(body)
+        self.rates = rates
+        self.globals_c = globals_c
         self.lines: list[str] = []
         self.indent = 2
         self.tmp = 0
@@ -148,14 +158,13 @@ class CodeGen:
         sym = e.ref
         n = 3 if sym.type.is_triple else 1
         if sym.kind == "const":
-            from .fold import fold
-            from .optimise import _literal_of
-            lit = _literal_of(fold(e), e)
+            lit = constant_literal(e)
+            assert lit is not None, "the checker folds every constant"
             return self.x_Literal(lit)
         if sym.kind == "global":
             return self.global_value(sym.name, sym.type)
         if sym.kind == "output":
-            return V([f"o_{sym.name}_{c}" for c in "rgb"], True, sym.type)
+            return V(output_c_names(sym.name, sym.type), True, sym.type)
         if sym.kind == "param":
             key = f"param:{sym.name}"
             base = f"p_{sym.name}"
@@ -185,17 +194,9 @@ class CodeGen:
     def global_value(self, name: str, t: Type) -> V:
         if name not in self.iface.globals_read:
             self.iface.globals_read.append(name)
-        if name in self.SAMPLE_GLOBALS:
-            return V([self.SAMPLE_GLOBALS[name]], True, t)
-        if name == "P":
-            return V(["(s.px + cam_x)", "(s.py + cam_y)", "(s.pz + cam_z)"], True, t)
-        if name == "I":
-            return V(["ax", "ay", "az"], True, t)
-        beam = {"beamID": ["b_id"], "power": ["b_pr", "b_pg", "b_pb"], "radius": ["b_r"],
-                "length": ["b_total"], "beam_dir": ["b_dx", "b_dy", "b_dz"],
-                "beam_start": ["(b_bx + cam_x)", "(b_by + cam_y)", "(b_bz + cam_z)"]}
-        if name in beam:
-            return V(beam[name], False, t)
+        if name in self.globals_c:
+            comps, varying = self.globals_c[name]
+            return V(list(comps), varying, t)
         return self.scalar_arg(f"scene:{name}", f"g_{name}", t)
 
     def local_names(self, sym: A.Symbol) -> list[str]:
@@ -326,13 +327,13 @@ class CodeGen:
         a = self.expr(e.obj)
         return V([a.comps[e.index]], a.vec, Type.FLOAT)
 
+    # ------------------------------------------------------------ builtins (builtins table)
     def x_Call(self, e: A.Call) -> V:
         ov = e.ref
         # a string argument (texture name, spline basis) is read from the AST, not lowered
         args = [self.expr(a) if a.type != Type.STRING else V([], False, Type.STRING)
                 for a in e.args]
         if ov.runtime:
-    # ------------------------------------------------------------ builtins (builtins table)
             self.runtime.add(ov.runtime)
         lower = getattr(self, "call_" + ov.lowering, None)
         if lower is None:

@@ -17,7 +17,7 @@ from .inputs import MAX_SOURCE_BYTES, OUTSIDE, UNCONFINED, FileAccess, read_limi
 from .kernel import KernelSource, generate
 from .optimise import PASSES, Specialisation, optimise
 from .paths import STDLIB_DIR
-from .shader_kinds import KERNEL_MODELS, SHADER_KINDS
+from .shader_kinds import SHADER_KINDS, ShaderKind
 from .types import Type
 
 
@@ -93,16 +93,20 @@ class Shader:
     def info(self) -> dict[str, Any]:
         """What ``beamslc info`` prints: parameters, attributes, textures, builtins."""
         r = self.result
+        written = self.decl.outputs_written
+        kind = r.kind
         return {
             "name": self.name,
             "kind": self.decl.kind,
             "file": self.program.main_file,
             "parameters": [p.to_dict() for p in self.params if not p.attribute],
             "attributes": [p.to_dict() for p in self.params if p.attribute],
-            "outputs_defined": sorted(self.decl.outputs_written),
-            "outputs_physical": sorted({"ft", "fb", "fe", "ff"} - self.decl.outputs_written)
-            if not r.writes_radiance else [],
-            "writes_radiance": r.writes_radiance,
+            "outputs_defined": sorted(written),
+            # the result's outputs that keep their physically-based default
+            "outputs_physical": sorted(o.name for o in kind.outputs if o.default_fn is not None
+                                       and o.name in kind.result_outputs(written)
+                                       and o.name not in written),
+            **({f"writes_{kind.override}": r.writes_override} if kind.override else {}),
             "textures": list(r.textures),
             "texture_params": self.texture_params,
             "builtins": list(r.builtins_used),
@@ -110,18 +114,6 @@ class Shader:
             "globals": list(r.globals_used),
             "files": list(self.program.files),
         }
-
-    def opencl_source(self, params: Mapping[str, Any] | None = None, medium: Any = None,
-                      options: Any = None) -> str:
-        """The OpenCL C kernel for these parameter values and medium (specialised unless
-        ``options.specialise`` is off)."""
-        from .medium import Medium
-        from .render import RenderOptions, render_passes, resolve_params, specialisation
-        options = options or RenderOptions()
-        spec = specialisation(self, resolve_params(self, params), medium or Medium(), options)
-        return self.kernel(spec, lanes=options.lanes, tile=options.tile,
-                           passes=render_passes(options), all_pairs=not options.binning,
-                           kernel_model=KERNEL_MODELS[options.kernel]).source
 
     def optimised_body(self, spec: Specialisation | None,
                        passes: tuple[str, ...] = PASSES) -> A.Block:
@@ -136,11 +128,10 @@ class Shader:
                                    all_pairs, debug_nan, kernel_model)).encode()).hexdigest()
         ks = self._kernels.get(key)
         if ks is None:
-            body = self.optimised_body(spec, tuple(p for p in passes if p != "noop") +
-                                       (() if "inline" in passes else ("inline",)))
+            body = self.optimised_body(spec, passes + (() if "inline" in passes else
+                                                       ("inline",)))
             ks = generate(body, self.decl, self.result.kind, lanes=lanes, tile=tile,
-                          writes_radiance=self.result.writes_radiance, all_pairs=all_pairs,
-                          debug_nan=debug_nan, kernel_model=kernel_model,
+                          all_pairs=all_pairs, debug_nan=debug_nan, kernel_model=kernel_model,
                           hoist="hoist" in passes)
             self._kernels[key] = ks
         return ks
@@ -176,7 +167,8 @@ def compile(source: str | Path, *, filename: str | None = None,
     Raises ``CompileError`` (with structured ``.diagnostics``) when it has errors.
     """
     from .parse import parse_source
-    from .preprocess import decode_source, show
+    from .diagnostics import show
+    from .preprocess import decode_source
 
     sink = DiagnosticSink(disabled_warnings, werror)
     sources = SourceCache()
@@ -202,10 +194,21 @@ def compile(source: str | Path, *, filename: str | None = None,
     else:
         text = str(source)
         name = filename or "<string>"
-    kind = SHADER_KINDS["shader"]
-    program = parse_source(text, name, sink, include_dirs=[Path(p) for p in include],
-                           defines=defines, stdlib_dir=STDLIB_DIR, sources=sources,
-                           prelude=kind.prelude, access=access)
+    def parse(kind: ShaderKind) -> A.Program | None:
+        return parse_source(text, name, sink, include_dirs=[Path(p) for p in include],
+                            defines=defines, stdlib_dir=STDLIB_DIR, sources=sources,
+                            prelude=kind.prelude, access=access)
+
+    # a kind's prelude comes first, but the kind is known only once the file is parsed:
+    # assume the table's first kind, and parse again under the kind declared if it differs
+    first = next(iter(SHADER_KINDS.values()))
+    before = len(sink.items)
+    program = parse(first)
+    declared = (SHADER_KINDS.get(program.shader.kind)
+                if program is not None and program.shader is not None else None)
+    if declared is not None and declared.prelude != first.prelude:
+        del sink.items[before:]
+        program = parse(declared)
     result = None
     if program is not None and not sink.has_errors:
         result = check(program, sink)

@@ -24,9 +24,10 @@ from .geometry import beam_samples
 from .inputs import UNCONFINED, FileAccess
 from .interp import Frame, Interpreter
 from .medium import Medium
-from .render_interp import SAMPLE_NAMES, sample_env, segment_attributes
-from .render import (RenderOptions, RenderResult, render, resolve_params, resolve_textures,
-                     scene_globals)
+from .bind import (RenderOptions, RenderResult, resolve_params, resolve_textures,
+                   scene_globals, segment_attributes)
+from .render import render
+from .render_interp import SAMPLE_NAMES, sample_env
 from .types import Type
 
 _FLOATS = (Type.FLOAT, Type.COLOR, Type.VECTOR)
@@ -40,9 +41,10 @@ class NanReport:
     list, ``beam_index`` the ``Beams`` (straight beams first, then curves) and ``beam_id``
     is the beam's beamID. ``file``/``line``/``statement`` name the first shader statement
     whose value became NaN or Inf (None when every statement stayed finite and only the
-    product ft*fb*fe*ff overflowed, ``stage == "contribution"``, or when the float64
-    geometry does not hit this pair, ``stage == "geometry"``). ``trace`` lists every
-    statement that produced a non-finite value, in execution order.
+    product of the result's outputs overflowed, ``stage == "contribution"``, or when the
+    float64 geometry does not hit this pair, ``stage == "geometry"``). ``trace`` lists
+    every statement that produced a non-finite value, in execution order; ``product`` names
+    the outputs whose product is the result (``ft*fb*fe*ff``).
     """
 
     pixel: tuple[int, int]
@@ -55,10 +57,11 @@ class NanReport:
     value: float | None
     stage: str
     trace: list[str] = field(default_factory=list)
+    product: str = ""
 
     def __str__(self) -> str:
         where = (f"{self.file}:{self.line}: {self.statement}" if self.line is not None else
-                 "the product ft*fb*fe*ff overflowed float32" if self.stage == "contribution"
+                 f"the product {self.product} overflowed float32" if self.stage == "contribution"
                  else "no shader statement (the float64 geometry does not hit this pair)")
         return (f"NaN/Inf at pixel {self.pixel}, beam {self.beam_index} (beamID "
                 f"{self.beam_id}, segment {self.segment}): {where}")
@@ -167,10 +170,10 @@ def explain_nan(shader: Shader, beams: Beams, camera: Camera, medium: Medium | N
         return NanReport(**base, file=st.span.file, line=st.span.line,
                          statement=text.strip() if text else None, value=value,
                          stage="shader", trace=trace)
-    contrib = out["radiance"]
-    if "radiance" not in shader.decl.outputs_written:  # ((ft * fb) * fe) * ff, as the kernel
-        contrib = out["ft"]
-        for name in ("fb", "fe", "ff"):
-            contrib = _round32(contrib * out[name])
+    result = shader.result.kind.result_outputs(shader.decl.outputs_written)
+    contrib = out[result[0]]
+    for name in result[1:]:  # ((ft * fb) * fe) * ff in float32, as the kernel
+        contrib = _round32(contrib * out[name])
     return NanReport(**base, file=None, line=None, statement=None,
-                     value=_first_nonfinite(contrib), stage="contribution", trace=trace)
+                     value=_first_nonfinite(contrib), stage="contribution", trace=trace,
+                     product="*".join(result))

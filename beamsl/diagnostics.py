@@ -6,6 +6,14 @@ from dataclasses import asdict, dataclass, field
 from typing import Iterable
 
 
+def show(text: str, limit: int = 24) -> str:
+    """``text`` quoted for a message, unprintable and non-ASCII characters as U+ code
+    points (e.g. U+00E9)."""
+    out = "".join(c if c.isprintable() and ord(c) < 0x7f else f"U+{ord(c):04X}"
+                  for c in text[:limit])
+    return "'" + out + ("..." if len(text) > limit else "") + "'"
+
+
 @dataclass(frozen=True)
 class Span:
     """A range in a source file; lines and columns count from 1, end is exclusive."""

@@ -18,10 +18,10 @@ from lark.parse_tree_builder import ParseTreeBuilder
 from lark.parsers.lalr_analysis import Shift
 
 from . import ast
-from .diagnostics import DiagnosticSink, Span
+from .diagnostics import DiagnosticSink, Span, show
 from .lex import Tok, tok_span
 from .paths import GRAMMAR_DIR, cache_subdir
-from .preprocess import Pos, show
+from .preprocess import Pos
 from .shader_kinds import SHADER_KINDS
 from .types import TYPE_NAMES
 

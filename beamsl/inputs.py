@@ -22,7 +22,7 @@ from typing import BinaryIO, Iterator
 
 import numpy as np
 
-from .diagnostics import BeamslError
+from .diagnostics import BeamslError, show
 
 MiB = 1 << 20
 GiB = 1 << 30
@@ -52,7 +52,6 @@ def size_text(n: int) -> str:
 def shown_path(ref: str | os.PathLike[str]) -> str:
     """A path quoted for a message, control and non-ASCII characters as U+ code points, so
     a hostile name cannot forge further lines of output."""
-    from .preprocess import show
     text = os.fspath(ref)
     return show(text if isinstance(text, str) else os.fsdecode(text), 160)
 

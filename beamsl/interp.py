@@ -8,6 +8,8 @@ way the lane-vectorised kernels run it.
 """
 from __future__ import annotations
 
+import functools
+import operator
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -16,6 +18,7 @@ import numpy as np
 from . import ast as A
 from . import semantics as sem
 from .diagnostics import BeamslError
+from .shader_kinds import SHADER_KINDS
 from .fold import Evaluator, fold
 from .ops import BINARY
 from .types import Type
@@ -58,6 +61,7 @@ class Interpreter:
         self.program = program
         self.shader = program.shader
         assert self.shader is not None
+        self.kind = SHADER_KINDS[self.shader.kind]
         self.textures = dict(textures or {})
         self.param_values: dict[int, Any] = {}
         given = dict(params or {})
@@ -75,26 +79,28 @@ class Interpreter:
 
         ``env`` maps global names and attribute names to values (arrays of length n or
         broadcastable; triples as (3, n) or (3, 1)).  Returns every output as a (3, n)
-        array plus ``"contribution"``: radiance if written, else ft*fb*fe*ff.
+        array (scalars (n,)) plus ``"contribution"``, the result: the product of the kind's
+        ``result_outputs`` (radiance if written, else ft*fb*fe*ff).
         """
         self.env = env
         self.n = n
         frame = Frame()
         sh = self.shader
-        for o in ("ft", "fb", "fe", "ff", "radiance"):
-            frame.values[("out", o)] = np.zeros((3, 1))  # type: ignore[index]
+        outputs = self.kind.outputs
+        for o in outputs:
+            frame.values[("out", o.name)] = _zero(o.type)  # type: ignore[index]
         try:
             with np.errstate(all="ignore"):  # inf and NaN follow IEEE rules, silently
                 self._exec_block(sh.body, frame, True)
         except RecursionError:
             raise InterpError(f"shader '{sh.name}' nests calls and expressions too deeply to "
                               "interpret") from None
-        out = {o: np.broadcast_to(frame.values[("out", o)], (3, n)).astype(np.float64)  # type: ignore[index]
-               for o in ("ft", "fb", "fe", "ff", "radiance")}
-        if "radiance" in sh.outputs_written:
-            out["contribution"] = out["radiance"]
-        else:
-            out["contribution"] = out["ft"] * out["fb"] * out["fe"] * out["ff"]
+        out = {o.name: np.broadcast_to(frame.values[("out", o.name)],  # type: ignore[index]
+                                       (3, n) if o.type.is_triple else (n,)).astype(np.float64)
+               for o in outputs}
+        result = self.kind.result_outputs(sh.outputs_written)
+        if result:
+            out["contribution"] = functools.reduce(operator.mul, (out[o] for o in result))
         return out
 
     # ------------------------------------------------------------ statements

@@ -9,9 +9,9 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from .diagnostics import Span
+from .diagnostics import Span, show
 from .nesting_limit import MAX_NESTING
-from .preprocess import Pos, Preprocessed, Segment, show, source_range
+from .preprocess import Pos, Preprocessed, Segment, source_range
 from .types import TYPE_NAMES
 
 KEYWORDS: dict[str, str] = {

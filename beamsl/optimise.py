@@ -29,8 +29,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import ast as A
+from .analysis import constant_literal
 from .diagnostics import CompileError, Diagnostic
-from .fold import FoldError, fold
 from .shader_kinds import ShaderKind
 from .types import Rate, Type
 
@@ -85,7 +85,7 @@ def _optimise(program: A.Program, spec: Specialisation | None,
         else:
             break
     if "dce" in passes:
-        body = dead_code(body, keep_outputs=True)
+        body = dead_code(body)
     return body
 
 
@@ -147,13 +147,7 @@ class _Propagator:
                 return e
             self.changed = True
             return A.Literal(lit.value, type=lit.type, rate=Rate.CONSTANT, span=e.span)
-        for name, val in list(vars(e).items()):
-            if name in ("ref", "type", "rate", "span"):
-                continue
-            if isinstance(val, A.Expr):
-                setattr(e, name, self.expr(val, env))
-            elif isinstance(val, list) and val and isinstance(val[0], A.Expr):
-                setattr(e, name, [self.expr(x, env) for x in val])
+        A.replace_children(e, lambda x: self.expr(x, env))
         return fold_expr(e)
 
     def stmts(self, body: list[A.Stmt], env: dict[int, A.Literal]) -> list[A.Stmt]:
@@ -279,13 +273,7 @@ class Inliner:
         return self.block(st if isinstance(st, A.Block) else A.Block([st], span=st.span))
 
     def expr(self, e: A.Expr, pre: list[A.Stmt]) -> A.Expr:
-        for name, val in list(vars(e).items()):
-            if name in ("ref", "type", "rate", "span"):
-                continue
-            if isinstance(val, A.Expr):
-                setattr(e, name, self.expr(val, pre))
-            elif isinstance(val, list) and val and isinstance(val[0], A.Expr):
-                setattr(e, name, [self.expr(x, pre) for x in val])
+        A.replace_children(e, lambda x: self.expr(x, pre))
         if isinstance(e, A.Call) and isinstance(e.ref, A.FunctionDecl):
             return self.inline_call(e, e.ref, pre)
         return e
@@ -337,16 +325,14 @@ def lower_shader_returns(body: A.Block) -> A.Block:
 
 def _substitute(node: Any, aliases: dict[int, A.Expr]) -> None:
     """Replace Names of output parameters by (copies of) the caller's argument lvalues."""
+    def swap(x: A.Node) -> A.Node:
+        if isinstance(x, A.Name) and x.ref is not None and id(x.ref) in aliases:
+            arg = aliases[id(x.ref)]
+            return copy.deepcopy(arg, {id(s): s for s in _symbols(arg)})
+        return x
+
     for n in list(A.walk(node)):
-        for name, val in list(vars(n).items()):
-            if isinstance(val, A.Name) and val.ref is not None and id(val.ref) in aliases:
-                setattr(n, name, copy.deepcopy(aliases[id(val.ref)], {id(s): s for s in
-                        _symbols(aliases[id(val.ref)])}))
-            elif isinstance(val, list):
-                for i, x in enumerate(val):
-                    if isinstance(x, A.Name) and x.ref is not None and id(x.ref) in aliases:
-                        val[i] = copy.deepcopy(aliases[id(x.ref)], {id(s): s for s in
-                                               _symbols(aliases[id(x.ref)])})
+        A.replace_children(n, swap)
 
 
 def _symbols(e: A.Expr) -> list[A.Symbol]:
@@ -441,65 +427,28 @@ def _literal(v: Any, like: A.Expr) -> A.Literal:
     return A.Literal(val, type=t, rate=Rate.CONSTANT, span=like.span)
 
 
-def _replace_names(node: Any, fn: Callable[[A.Name], A.Expr | None]) -> None:
+def _replace_names(node: A.Node, fn: Callable[[A.Name], A.Expr | None]) -> None:
+    """Replace each Name that is read (not an assignment's whole target) by ``fn(name)``
+    where that is not None."""
+    def swap(x: A.Node) -> A.Node:
+        return (fn(x) or x) if isinstance(x, A.Name) else x
+
     for n in list(A.walk(node)):
-        for name, val in list(vars(n).items()):
-            if name in ("ref", "symbol"):
-                continue
-            if isinstance(val, A.Name) and not _is_target(n, name):
-                r = fn(val)
-                if r is not None:
-                    setattr(n, name, r)
-            elif isinstance(val, list):
-                for i, x in enumerate(val):
-                    if isinstance(x, A.Name):
-                        r = fn(x)
-                        if r is not None:
-                            val[i] = r
-
-
-def _is_target(parent: A.Node, attr: str) -> bool:
-    return isinstance(parent, A.Assign) and attr == "target"
+        if isinstance(n, A.Assign):
+            n.value = swap(n.value)
+        else:
+            A.replace_children(n, swap)
 
 
 # ------------------------------------------------------------------ folding
 
-def _literal_of(value: Any, e: A.Expr) -> A.Literal | None:
-    arr = np.asarray(value)
-    if e.type is None or e.type == Type.STRING:
-        return None
-    if e.type.is_triple:
-        flat = arr.reshape(-1) if arr.size in (1, 3) else None
-        if flat is None:
-            return None
-        if flat.size == 1:
-            flat = np.repeat(flat, 3)
-        return A.Literal(tuple(float(x) for x in flat), type=e.type, rate=Rate.CONSTANT,
-                         span=e.span)
-    if arr.size != 1:
-        return None
-    x = arr.reshape(-1)[0]
-    v: Any = (bool(x) if e.type == Type.BOOL else int(x) if e.type == Type.INT else float(x))
-    return A.Literal(v, type=e.type, rate=Rate.CONSTANT, span=e.span)
-
-
 def fold_expr(e: A.Expr) -> A.Expr:
     """Fold constant subexpressions bottom-up."""
-    for name, val in list(vars(e).items()):
-        if name in ("ref", "type", "rate", "span"):
-            continue
-        if isinstance(val, A.Expr):
-            setattr(e, name, fold_expr(val))
-        elif isinstance(val, list) and val and isinstance(val[0], A.Expr):
-            setattr(e, name, [fold_expr(x) for x in val])
+    A.replace_children(e, fold_expr)
     if isinstance(e, A.Literal) or isinstance(e, A.Name) and (e.ref is None or
                                                              e.ref.kind != "const"):
         return e
-    try:
-        value = fold(e)
-    except (FoldError, TypeError, ValueError, IndexError):
-        return e
-    lit = _literal_of(value, e)
+    lit = constant_literal(e)
     return lit if lit is not None else e
 
 
@@ -547,30 +496,14 @@ def _blk(st: A.Stmt) -> A.Block:
 
 # ------------------------------------------------------------------ dead code
 
-def dead_code(body: A.Block, keep_outputs: bool = True) -> A.Block:
+def dead_code(body: A.Block) -> A.Block:
     """Remove locals that are never read (iterating until nothing changes)."""
     while True:
-        read: set[int] = set()
-        for n in A.walk(body):
-            for name, val in vars(n).items():
-                if name in ("ref", "symbol", "target"):
-                    continue
-                for x in (val if isinstance(val, list) else [val]):
-                    if isinstance(x, A.Expr):
-                        for m in A.walk(x):
-                            if isinstance(m, A.Name) and m.ref is not None:
-                                read.add(id(m.ref))
-            if isinstance(n, A.Assign):
-                # reading c.r in an assignment target still needs c's other components
-                t = n.target
-                if isinstance(t, A.Member):
-                    for m in A.walk(t.obj):
-                        if isinstance(m, A.Name) and m.ref is not None:
-                            read.add(id(m.ref))
-                if n.op != "=":
-                    for m in A.walk(t):
-                        if isinstance(m, A.Name) and m.ref is not None:
-                            read.add(id(m.ref))
+        # every Name is a read but the whole target of a plain assignment (``c.r = x``
+        # still needs c's other components; ``c += x`` reads c)
+        written = {id(n.target) for n in A.walk(body) if isinstance(n, A.Assign) and n.op == "="}
+        read = {id(n.ref) for n in A.walk(body)
+                if isinstance(n, A.Name) and n.ref is not None and id(n) not in written}
         changed = False
 
         def live(st: A.Stmt) -> bool:
@@ -616,80 +549,12 @@ def _filter(blk: A.Block, keep: Callable[[A.Stmt], bool]) -> A.Block:
     return A.Block(out, span=blk.span)
 
 
-def value_rates(body: A.Block) -> dict[int, Rate]:
-    """Rate of each local after optimisation: the highest rate of any value assigned to
-    it, or SAMPLE when assigned under a per-sample condition (fixed point)."""
-    rates: dict[int, Rate] = {}
-
-    def expr_rate(e: A.Expr) -> Rate:
-        if isinstance(e, A.Literal):
-            return Rate.CONSTANT
-        if isinstance(e, A.Name):
-            s = e.ref
-            if s is None:
-                return Rate.SAMPLE
-            if s.kind in ("local", "outparam"):
-                return rates.get(id(s), Rate.CONSTANT)
-            if s.kind == "output":
-                return Rate.SAMPLE
-            return s.rate
-        kids = [v for k, v in vars(e).items() if k not in ("ref", "type", "rate", "span")]
-        r = Rate.CONSTANT
-        for k in kids:
-            for x in (k if isinstance(k, list) else [k]):
-                if isinstance(x, A.Expr):
-                    r = max(r, expr_rate(x))
-        if isinstance(e, A.Call) and e.name == "tex":
-            r = max(r, Rate.SCENE)
-        return r
-
-    def visit(st: A.Stmt, ctl: Rate) -> bool:
-        changed = False
-        if isinstance(st, A.VarDecl) or isinstance(st, A.Assign):
-            if isinstance(st, A.VarDecl):
-                sym, val = st.symbol, st.init
-            else:
-                root = st.target
-                while isinstance(root, A.Member):
-                    root = root.obj
-                sym, val = root.ref, st.value
-            if sym is not None and sym.kind == "local":
-                r = max(ctl, expr_rate(val) if val is not None else Rate.CONSTANT)
-                if isinstance(st, A.Assign) and st.op != "=":
-                    r = max(r, rates.get(id(sym), Rate.CONSTANT))
-                if r > rates.get(id(sym), Rate.CONSTANT) or id(sym) not in rates:
-                    rates[id(sym)] = max(r, rates.get(id(sym), Rate.CONSTANT))
-                    changed = True
-        elif isinstance(st, A.Block):
-            for s in st.body:
-                changed |= visit(s, ctl)
-        elif isinstance(st, A.If):
-            c = max(ctl, expr_rate(st.cond))
-            changed |= visit(st.then, c)
-            if st.other is not None:
-                changed |= visit(st.other, c)
-        elif isinstance(st, A.For):
-            # the counter runs the same in every lane (constant bounds, never assigned
-            # in the body), so it stays a scalar even under a per-sample condition
-            rates.setdefault(id(st.init.symbol), Rate.SCENE)
-            changed |= visit(st.body, ctl)
-        return changed
-
-    for _ in range(64):
-        if not visit(body, Rate.CONSTANT):
-            break
-    for n in A.walk(body):  # locals that are only declared, never assigned
-        if isinstance(n, A.VarDecl) and n.symbol is not None:
-            rates.setdefault(id(n.symbol), Rate.CONSTANT)
-    return rates
-
-
-def hoist_per_beam(body: A.Block) -> tuple[list[A.VarDecl], A.Block]:
+def hoist_per_beam(body: A.Block, rates: Mapping[int, Rate]) -> tuple[list[A.VarDecl], A.Block]:
     """Split off the render kernel's per-beam pre-pass: the top-level declarations of
     locals that hold one value per beam (rate <= BEAM), are never assigned again, read
     only per-beam and per-scene values and other hoisted locals, and call a builtin (so
-    that loading the value beats recomputing it). Returns them, in order, and the rest."""
-    rates = value_rates(body)
+    that loading the value beats recomputing it). ``rates``: ``analysis.value_rates(body)``.
+    Returns them, in order, and the rest."""
     assigned = {id(sym) for n in A.walk(body) if isinstance(n, A.Assign)
                 and (sym := _root_symbol(n.target)) is not None}
     hoisted: set[int] = set()

@@ -22,12 +22,12 @@ from typing import Any, Iterable, Mapping, Sequence
 from lark import Tree
 
 from . import ast
-from .diagnostics import BeamslError, DiagnosticSink, Note, SourceCache, Span
+from .diagnostics import BeamslError, DiagnosticSink, Note, SourceCache, Span, show
 from .grammar import AstBuilder, Decls, lalr_tables
 from .inputs import MAX_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited
 from .lex import CLOSERS, KEYWORDS, OPENERS, PUNCT, Lexed, Tok, lex, tok_span
 from .nesting_limit import MAX_NESTING, limit_nesting
-from .preprocess import PREPROCESSOR_CODES, check_text, decode_source, preprocess, show
+from .preprocess import PREPROCESSOR_CODES, check_text, decode_source, preprocess
 from .shader_kinds import SHADER_KINDS
 
 __all__ = ["ERROR_CODES", "parse_file", "parse_source"]

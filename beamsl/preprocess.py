@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, NamedTuple, Sequence
 
-from .diagnostics import BeamslError, DiagnosticSink, Note, SourceCache, Span
+from .diagnostics import BeamslError, DiagnosticSink, Note, SourceCache, Span, show
 from .inputs import (MAX_SOURCE_BYTES, MAX_TOTAL_SOURCE_BYTES, OUTSIDE, UNCONFINED,
                      FileAccess, read_limited, size_text)
 
@@ -100,14 +100,6 @@ class Preprocessed:
         line = min(max(line, 1), len(self.lines))
         file, line, col, _, _ = source_range(self.maps[line - 1], col - 1, col)
         return (file, line, col)
-
-
-def show(text: str, limit: int = 24) -> str:
-    """``text`` quoted for a message, unprintable and non-ASCII characters as U+ code
-    points (e.g. U+00E9)."""
-    out = "".join(c if c.isprintable() and ord(c) < 0x7f else f"U+{ord(c):04X}"
-                  for c in text[:limit])
-    return "'" + out + ("..." if len(text) > limit else "") + "'"
 
 
 def source_range(segs: tuple[Segment, ...], start: int, end: int) -> Pos:

@@ -1,264 +1,20 @@
-"""Rendering: bind a shader, beams, camera and medium, then run the OpenCL kernel
-(``backend="opencl"``) or the float64 reference interpreter (``backend="interp"``)."""
+"""Rendering: bind a shader to beams, camera and medium (beamsl.bind), then run the OpenCL
+kernel (``backend="opencl"``, beamsl.render_cl) or the float64 reference interpreter
+(``backend="interp"``, beamsl.render_interp)."""
 from __future__ import annotations
 
-import math
 import os
-import sys
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
-
+from . import render_cl, render_interp
 from .beams import Beams
+from .bind import RenderOptions, RenderResult, bind
 from .budget import BYTES_PER_PIXEL
 from .camera import Camera, check_image_size
 from .compiler import Shader
 from .diagnostics import BeamslError
-from .fold import FoldError, fold
 from .inputs import UNCONFINED, FileAccess
-from .kernel import BLOCKS
 from .medium import Medium
-from .optimise import PASSES, RENDER_PASSES, Specialisation
-from .shader_kinds import KERNEL_MODELS
-from .texture import Texture, TextureSet, load_texture
-from .types import Type
-
-
-_F32_MAX = float(np.finfo(np.float32).max)
-LANE_COUNTS = tuple(BLOCKS)  # pixels a work-item shades: 1, 4, 8, 16
-# pixels per tile side: a tile is one work-group of tile^2 / lanes items, at most 256^2 / 16
-# = 4096 (PoCL's limit; GPUs allow fewer, which render_cl reports)
-TILE_SIZES = (4, 8, 16, 32, 64, 128, 256)
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
-@dataclass
-class RenderOptions:
-    """How to render.  ``specialise``/``binning`` off give the unoptimised baseline;
-    ``binning`` is all screen-space culling: per-tile beam lists and the kernel's
-    per-block wedge test."""
-
-    kernel: str = "epanechnikov"
-    lanes: int = 16
-    tile: int = 32
-    binning: bool = True
-    specialise: bool = True
-    time: float = 0.0
-    frame: float = 0.0
-    debug_nan: bool = False
-    device: str | None = None
-    progress: bool = False
-    cull_tolerance: float = 0.0
-    # the render kernel's optimiser passes (beamsl.optimise.RENDER_PASSES names); None:
-    # all of them, or PASSES when ``specialise`` is off
-    passes: tuple[str, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.kernel, str) or self.kernel not in KERNEL_MODELS:
-            raise BeamslError(f"unknown beam kernel {self.kernel!r} (choose from "
-                              f"{', '.join(KERNEL_MODELS)})")
-        if not _is_int(self.lanes) or self.lanes not in LANE_COUNTS:
-            raise BeamslError(f"'lanes' must be 1, 4, 8 or 16, got {self.lanes!r}")
-        if not _is_int(self.tile) or self.tile not in TILE_SIZES:
-            raise BeamslError(f"'tile' must be one of {', '.join(map(str, TILE_SIZES))}, "
-                              f"got {self.tile!r}")
-        self.lanes, self.tile = int(self.lanes), int(self.tile)
-        if self.tile % self.lanes:
-            raise BeamslError(f"'tile' must be a multiple of 'lanes' ({self.lanes}), "
-                              f"got {self.tile}")
-        for flag in ("binning", "specialise"):
-            if not isinstance(getattr(self, flag), (bool, np.bool_)):
-                raise BeamslError(f"'{flag}' must be true or false, got "
-                                  f"{getattr(self, flag)!r}")
-        c = self.cull_tolerance
-        if not (isinstance(c, (int, float, np.integer, np.floating)) and not isinstance(c, bool)
-                and 0 <= float(c) <= _F32_MAX):
-            raise BeamslError(f"'cull_tolerance' must be a finite number >= 0, got {c!r}")
-        if self.passes is not None:
-            unknown = sorted(set(self.passes) - set(RENDER_PASSES))
-            if unknown:
-                raise BeamslError(f"unknown optimiser pass '{unknown[0]}' (choose from "
-                                  f"{', '.join(RENDER_PASSES)})")
-            self.passes = tuple(self.passes)
-        for name in ("time", "frame"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float, np.integer, np.floating))
-                    and abs(float(value)) <= _F32_MAX):
-                raise BeamslError(f"'{name}' must be a finite number, got {value!r}")
-
-
-@dataclass
-class RenderResult:
-    image: np.ndarray
-    stats: dict[str, Any] = field(default_factory=dict)
-
-
-class BoundTexture:
-    """A texture with its wrap mode, as the interpreter looks it up."""
-
-    def __init__(self, texture: Texture, wrap: str | int) -> None:
-        self.texture, self.wrap = texture, wrap
-
-    def lookup(self, s: np.ndarray) -> np.ndarray:
-        return self.texture.lookup(s, self.wrap)
-
-
-def scene_globals(medium: Medium, options: RenderOptions) -> dict[str, Any]:
-    """Values of the scene-rate globals for this render."""
-    return {"sigma_s": medium.sigma_s, "sigma_a": medium.sigma_a, "sigma_t": medium.sigma_t,
-            "phase_model": medium.phase_model, "phase_g": medium.g,
-            "kernel_model": KERNEL_MODELS[options.kernel], "time": float(options.time),
-            "frame": float(options.frame)}
-
-
-def resolve_params(shader: Shader, given: Mapping[str, Any] | None) -> dict[str, Any]:
-    """Every non-attribute parameter's value: given ones validated, the rest from defaults
-    (which may use earlier parameters)."""
-    given = dict(given or {})
-    known = {p.name for p in shader.decl.params if not p.is_attribute}
-    for name in given:
-        if name not in known:
-            import difflib
-            close = difflib.get_close_matches(name, sorted(known), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise BeamslError(f"params.{name}: shader '{shader.name}' has no parameter "
-                              f"'{name}'{hint}")
-    values: dict[int, Any] = {}
-    out: dict[str, Any] = {}
-    for p in shader.decl.params:
-        if p.is_attribute or p.symbol is None:
-            continue
-        t = p.symbol.type
-        if p.name in given:
-            v = coerce_param(given[p.name], t, p.name)
-        else:
-            try:
-                v = fold(p.default, lambda s: values.get(id(s)))
-            except FoldError:
-                raise BeamslError(f"cannot evaluate the default of '{p.name}'") from None
-        values[id(p.symbol)] = v
-        out[p.name] = v
-    return out
-
-
-def coerce_param(v: Any, t: Type, name: str) -> Any:
-    """A parameter value from Python/JSON/CLI data, checked against the declared type.
-    Messages begin with ``params.NAME``."""
-    label = f"params.{name}: {t} parameter '{name}'"
-    if t == Type.STRING:
-        if not isinstance(v, str):
-            raise BeamslError(f"{label} is a string, got {_shown(v)}")
-        return v
-    if isinstance(v, (bool, np.bool_)):
-        if t == Type.BOOL:
-            return np.bool_(v)
-        raise BeamslError(f"{label} needs a number, got {_shown(v)}")
-    if isinstance(v, str):
-        parts = v.replace(",", " ").split()
-        v = parts if len(parts) != 1 else parts[0]
-    items = list(v) if isinstance(v, (list, tuple, np.ndarray)) else [v]
-    if isinstance(v, np.ndarray) and v.ndim > 1:
-        items = [v]  # refused below as not a number
-    a = np.array([_param_number(x, label) for x in items], dtype=np.float64)
-    if t.is_triple:
-        if a.size == 1:
-            a = np.repeat(a, 3)
-        if a.size != 3:
-            raise BeamslError(f"{label} needs 1 or 3 numbers, got {a.size}")
-        return a.reshape(3, 1)
-    if a.size != 1:
-        raise BeamslError(f"{label} needs one number, got {a.size}")
-    if t == Type.INT:
-        if a[0] != np.floor(a[0]):
-            raise BeamslError(f"{label} is an int, got {a[0]}")
-        if not -2.0 ** 31 <= a[0] < 2.0 ** 31:
-            raise BeamslError(f"{label} is outside the int32 range, got {a[0]:.0f}")
-        return np.int64(a[0])
-    if t == Type.BOOL:
-        return np.bool_(a[0] != 0)
-    return np.float64(a[0])
-
-
-def _param_number(x: Any, label: str) -> float:
-    """One component of a parameter value as a float within the float32 range."""
-    if isinstance(x, str):
-        try:
-            f = float(x)
-        except ValueError:
-            raise BeamslError(f"{label} got {_shown(x)}, not a number") from None
-        if math.isinf(f) and "inf" not in x.lower():  # digits past float64's range
-            raise BeamslError(f"{label} is outside the float32 range of the renderer "
-                              f"({_shown(x)})")
-    elif isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(
-            x, (bool, np.bool_)):
-        try:
-            f = float(x)
-        except OverflowError:  # an int past float64's range
-            raise BeamslError(f"{label} is outside the float32 range of the renderer "
-                              f"({_shown(x)})") from None
-    else:
-        raise BeamslError(f"{label} got {_shown(x)}, not a number")
-    if not math.isfinite(f):
-        raise BeamslError(f"{label} is not finite ({_shown(x)})")
-    if abs(f) > _F32_MAX:
-        raise BeamslError(f"{label} is outside the float32 range of the renderer "
-                          f"({_shown(x)})")
-    return f
-
-
-def _shown(v: Any) -> str:
-    """A value for a message: long numbers by their digit count, long text cut."""
-    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10 ** 20:
-        return f"a {len(str(abs(v)))}-digit number"
-    if isinstance(v, str) and len(v) > 40 and v.lstrip("+-").isdigit():
-        return f"a {len(v.lstrip('+-'))}-digit number"
-    text = repr(v)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def resolve_textures(shader: Shader, textures: Mapping[str, Any] | None,
-                     params: Mapping[str, Any], kernel_names: list[str] | None = None, *,
-                     access: FileAccess = UNCONFINED, base_dir: str | os.PathLike[str] | None
-                     = None) -> dict[str, BoundTexture]:
-    """Texture name -> texture, for every name the shader looks up.  ``textures`` maps
-    names to paths, Textures, or dicts ``{"file": path, "wrap": mode}``; a name not in it
-    is read as a file path relative to ``base_dir`` (default: the working folder).  Under a
-    confined ``access`` every file must lie in its folders, and a name not in ``textures``
-    must be a relative path."""
-    names = list(shader.result.textures)
-    names += [str(params[p]) for p in shader.texture_params if p in params]
-    names += [n for n in (kernel_names or []) if n not in names]
-    out: dict[str, BoundTexture] = {}
-    table = dict(textures or {})
-    for name in dict.fromkeys(names):
-        entry = table.get(name, name)
-        wrap: Any = "periodic"
-        if isinstance(entry, Mapping):
-            wrap = entry.get("wrap", "periodic")
-            entry = entry.get("file")
-        if isinstance(entry, BoundTexture):
-            out[name] = entry
-            continue
-        if isinstance(entry, Texture):
-            tex = entry
-        elif name in table:
-            tex = load_texture(str(entry), access=access)
-        else:
-            path = access.resolve(name, Path(base_dir if base_dir is not None else "."),
-                                  "texture", shader.program.main_file)
-            try:
-                tex = load_texture(path, access=access)
-            except BeamslError as exc:
-                raise BeamslError(f"texture '{name}' (not listed in the scene's textures, "
-                                  f"so read from {path}): {exc.message}",
-                                  shader.program.main_file) from None
-        out[name] = BoundTexture(tex, wrap)
-    return out
 
 
 def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None = None,
@@ -269,7 +25,7 @@ def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None =
     """Render ``beams`` through ``shader`` seen by ``camera``; returns an (H, W, 3)
     float32 image (linear radiance) and statistics.  ``access`` and ``base_dir`` say where
     texture files may be read and where names the shader uses but ``textures`` does not
-    list are found (see resolve_textures)."""
+    list are found (see beamsl.bind.resolve_textures)."""
     options = options or RenderOptions()
     medium = medium or Medium()
     # arrays may have been changed in place since construction: check them again
@@ -277,66 +33,10 @@ def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None =
     camera.validate()
     if backend in BYTES_PER_PIXEL:  # the interpreter needs ~5x the kernel's memory
         check_image_size(camera.width, camera.height, backend, camera.depth is not None)
-    values = resolve_params(shader, params)
-    tex = resolve_textures(shader, textures, values, access=access, base_dir=base_dir)
+    binding = bind(shader, medium, params, textures, options, access=access, base_dir=base_dir)
+    # looked up at each call, so that a test may wrap a backend
     if backend == "interp":
-        from .render_interp import render_interp
-        return render_interp(shader, beams, camera, medium, values, tex, options)
+        return render_interp.render_interp(binding, beams, camera)
     if backend != "opencl":
         raise BeamslError(f"unknown backend '{backend}' (opencl or interp)")
-    from .render_cl import render_opencl
-    return render_opencl(shader, beams, camera, medium, values, tex, options)
-
-
-def specialisation(shader: Shader, values: Mapping[str, Any], medium: Medium,
-                   options: RenderOptions) -> Specialisation:
-    """What to bake into the kernel.  String parameters name textures and spline bases, so
-    they are always baked (even when interactive or with specialisation off); everything
-    else only when ``options.specialise`` is on and the parameter is not interactive."""
-    strings = {p.name for p in shader.decl.params
-               if p.symbol is not None and p.symbol.type == Type.STRING}
-    interactive = {p.name for p in shader.decl.params if p.interactive} - strings
-    if not options.specialise:
-        return Specialisation(params={k: v for k, v in values.items() if k in strings},
-                              scene={}, interactive=interactive)
-    return Specialisation(params={k: v for k, v in values.items() if k not in interactive},
-                          scene=scene_globals(medium, options), interactive=interactive)
-
-
-def render_passes(options: RenderOptions) -> tuple[str, ...]:
-    """Optimiser passes of the render kernel: ``options.passes`` if given, else with
-    ``fuse`` and ``hoist`` unless specialisation is off."""
-    if options.passes is not None:
-        return options.passes
-    return RENDER_PASSES if options.specialise else PASSES
-
-
-class Progress:
-    """A render's progress bar (tqdm) on stderr, ``with Progress(total, enabled) as bar:
-    ... bar.update(done)``: drawn only on a terminal (never into a log or a pipe) and
-    only once the render has run for ``delay`` seconds; nothing at all unless enabled."""
-
-    def __init__(self, total: int, enabled: bool, unit: str = "tile", delay: float = 1.0,
-                 file: Any = None) -> None:
-        self._bar: Any = None
-        if enabled and total > 0:
-            from tqdm import tqdm
-            self._bar = tqdm(total=total, desc="rendering", unit=unit, delay=delay,
-                             disable=None, file=file if file is not None else sys.stderr,
-                             dynamic_ncols=True)
-
-    def update(self, done: int) -> None:
-        """``done`` of the total steps are finished."""
-        if self._bar is not None and done > self._bar.n:
-            self._bar.update(done - self._bar.n)
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-            self._bar = None
-
-    def __enter__(self) -> "Progress":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+    return render_cl.render_opencl(binding, beams, camera)

@@ -8,18 +8,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from . import pocl_cache
 from .beams import Beams
+from .binning import beam_wedges, bin_segments
+from .bind import Binding, RenderOptions, RenderResult
 from .camera import Camera
-from .compiler import Shader
-from .binning import beam_wedges
 from .diagnostics import BeamslError
 from .kernel import BEAM_ROWS, KernelSource
-from .medium import Medium
 from .paths import cache_subdir
-from . import pocl_cache
-from .render import (BoundTexture, Progress, RenderOptions, RenderResult, render_passes,
-                     scene_globals, specialisation)
-from .shader_kinds import KERNEL_MODELS
+from .progress import Progress
 from .texture import TextureSet
 
 _CONTEXTS: dict[str, Any] = {}
@@ -138,87 +135,43 @@ def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
     return buf, ids
 
 
-def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
-                  values: Mapping[str, Any], textures: Mapping[str, BoundTexture],
-                  options: RenderOptions) -> RenderResult:
+def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResult:
+    """Render ``beams`` seen by ``camera`` with the binding's kernel: build it, list each
+    tile's segments, run the per-beam pre-pass, then launch the tiles in timed slices."""
     import pyopencl as cl
-    from .binning import bin_segments
 
     t0 = time.perf_counter()
-    spec = specialisation(shader, values, medium, options)
-    ks = shader.kernel(spec, lanes=options.lanes, tile=options.tile,
-                       passes=render_passes(options), all_pairs=not options.binning,
-                       debug_nan=options.debug_nan, kernel_model=KERNEL_MODELS[options.kernel])
+    options = binding.options
+    ks = binding.kernel()
     ctx = get_context(options.device)
     t_c = time.perf_counter()
     prg = build_program(ctx, ks.source)
     t_build = time.perf_counter() - t_c
     kern = cl.Kernel(prg, "bsl_render")
-    # one tile per work-group: the kernel shares each batch of the tile's beams across the
-    # group, PoCL balances tiles over its threads, and one binary serves every launch size
-    per_tile = ks.items_per_tile
-    limit = min(ctx.devices[0].max_work_group_size, kern.get_work_group_info(
-        cl.kernel_work_group_info.WORK_GROUP_SIZE, ctx.devices[0]))
-    if per_tile > limit:
-        raise BeamslError(f"a {options.tile}x{options.tile} tile at {options.lanes} lanes "
-                          f"needs work-groups of {per_tile}; {ctx.devices[0].name} allows "
-                          f"{limit}: use a smaller tile or more lanes", "render")
+    _check_work_group(ctx, kern, ks, options)
     queue = cl.CommandQueue(ctx)
-    seg = beams.segments(camera.position)
-    _fill_default_attributes(shader, seg)
-    culled, cull_bound = 0, 0.0
-    if options.cull_tolerance > 0 and not shader.decl.outputs_written:
-        from .culling import cull
-        keep, cull_bound = cull(seg, medium, options.kernel, options.cull_tolerance)
-        culled = len(seg.radius) - len(keep)
-        seg = _subset(seg, keep)
-    W, H, T = camera.width, camera.height, options.tile
-    tiles_x, tiles_y = -(-W // T), -(-H // T)
-    t_b = time.perf_counter()
+    seg, culled, cull_bound = _segments(binding, beams, camera)
+    W, H = camera.width, camera.height
+    tiles_x, tiles_y = -(-W // options.tile), -(-H // options.tile)
     tmax = camera.ray_tmax()
     has_depth = camera.depth is not None
-    if options.binning:
-        bins = bin_segments(seg, camera, tile=T, depth_tmax=tmax if has_depth else None)
-        offsets = np.asarray(bins.tile_offsets, dtype=np.int32)
-        items = np.asarray(bins.tile_items, dtype=np.int32)
-        pairs = int(offsets[-1])
-    else:
-        offsets = np.zeros(tiles_x * tiles_y + 1, dtype=np.int32)
-        items = np.zeros(1, dtype=np.int32)
-        pairs = len(seg.radius) * tiles_x * tiles_y
+    t_b = time.perf_counter()
+    offsets, items, pairs = _tile_lists(seg, camera, options, tmax if has_depth else None)
     t_bin = time.perf_counter() - t_b
     beam_buf, ids = pack_beams(seg, ks)
     mf = cl.mem_flags
-
-    def buf(a: np.ndarray) -> Any:
-        a = np.ascontiguousarray(a)
-        if a.size == 0:
-            a = np.zeros(1, dtype=a.dtype)
-        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
-
     out = np.zeros((H, W, 3), dtype=np.float32)
     out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, out.nbytes)
     f, r, u = camera.basis()
-    depth_buf = buf(np.asarray(tmax, dtype=np.float32).reshape(-1) if has_depth
-                    else np.zeros(1, np.float32))
+    depth_buf = _upload(ctx, np.asarray(tmax, dtype=np.float32).reshape(-1) if has_depth
+                        else np.zeros(1, np.float32))
     beams_dev = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=beam_buf)
-    ids_dev = buf(ids)
+    ids_dev = _upload(ctx, ids)
     cam_pos = [np.float32(x) for x in camera.position]
-    extra: list[Any] = []  # textures and scalar arguments, shared with the pre-pass
-    if ks.iface.textures:
-        tset = TextureSet()
-        for name in ks.iface.textures:
-            bt = textures[name]
-            tset.add(bt.texture, bt.wrap)
-        table = tset.table
-        extra += [buf(tset.texels.astype(np.float32)), buf(table[:, 0].copy()),
-                  buf(table[:, 1].copy()), buf(table[:, 2].copy())]
-    scene = scene_globals(medium, options)
-    for ct, name, key in ks.iface.scalar_args:
-        extra.append(_scalar(key, values, scene, ct))
+    extra = _shader_args(ctx, ks, binding)
     queue_prepass(prg, queue, ks, beams_dev, ids_dev, len(seg.radius), cam_pos, extra)
     args: list[Any] = [out_buf, np.int32(W), np.int32(H), np.int32(tiles_x), np.int32(0),
-                       buf(offsets), buf(items), beams_dev, ids_dev,
+                       _upload(ctx, offsets), _upload(ctx, items), beams_dev, ids_dev,
                        np.int32(len(seg.radius)), depth_buf, np.int32(has_depth), *cam_pos,
                        *[np.float32(x) for x in f], *[np.float32(x) for x in r],
                        *[np.float32(x) for x in u],
@@ -230,47 +183,128 @@ def render_opencl(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
         nan_buf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=nan_report)
         args.append(nan_buf)
     kern.set_args(*args)
-    ntiles = tiles_x * tiles_y
-    local = (per_tile,)
-    # launch in slices of about SLICE_S seconds, so that the progress bar moves and a
-    # signal (Ctrl-C, SIGTERM) is acted on promptly: Python runs its handlers only
-    # between launches.  A tile costs its beam count plus one; the rate is measured as
-    # the render goes, not on the first slice, which also builds the kernel for its
-    # work-group size.
+    t_r = time.perf_counter()
+    _launch_in_slices(ctx, queue, kern, offsets, ks.items_per_tile, options.progress)
+    cl.enqueue_copy(queue, out, out_buf)
+    queue.finish()
+    t_render = time.perf_counter() - t_r
+    stats: dict[str, Any] = {"backend": "opencl", "device": ctx.devices[0].name,
+                             "segments": len(seg.radius), "pairs": pairs,
+                             "tiles": tiles_x * tiles_y, "build_s": t_build, "bin_s": t_bin,
+                             "render_s": t_render, "total_s": time.perf_counter() - t0,
+                             "lanes": options.lanes, "culled": culled,
+                             "cull_error_bound": cull_bound}
+    if nan_buf is not None:
+        stats.update(_nan_report(queue, nan_buf, W))
+    return RenderResult(out, stats)
+
+
+def _check_work_group(ctx: Any, kern: Any, ks: KernelSource, options: RenderOptions) -> None:
+    """One tile is one work-group (the kernel shares each batch of the tile's beams across
+    the group, PoCL balances tiles over its threads, and one binary serves every launch
+    size): refuse a tile the device cannot run as one group."""
+    import pyopencl as cl
+    dev = ctx.devices[0]
+    limit = min(dev.max_work_group_size, kern.get_work_group_info(
+        cl.kernel_work_group_info.WORK_GROUP_SIZE, dev))
+    if ks.items_per_tile > limit:
+        raise BeamslError(f"a {options.tile}x{options.tile} tile at {options.lanes} lanes "
+                          f"needs work-groups of {ks.items_per_tile}; {dev.name} allows "
+                          f"{limit}: use a smaller tile or more lanes", "render")
+
+
+def _segments(binding: Binding, beams: Beams, camera: Camera) -> tuple[Any, int, float]:
+    """The camera-relative segments to render, with every declared attribute filled in,
+    less those culled within ``cull_tolerance``; how many were culled, and the error bound."""
+    seg = beams.segments(camera.position)
+    seg.attributes.update(binding.attributes(seg))
+    options = binding.options
+    if options.cull_tolerance > 0 and not binding.shader.decl.outputs_written:
+        from .culling import cull
+        keep, bound = cull(seg, binding.medium, options.kernel, options.cull_tolerance)
+        return _subset(seg, keep), len(seg.radius) - len(keep), bound
+    return seg, 0, 0.0
+
+
+def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
+                depth_tmax: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Per-tile segment lists (CSR offsets and items, int32) and the pair count; with
+    binning off, empty lists (the kernel then pairs every segment with every tile)."""
+    T = options.tile
+    ntiles = -(-camera.width // T) * -(-camera.height // T)
+    if options.binning:
+        bins = bin_segments(seg, camera, tile=T, depth_tmax=depth_tmax)
+        offsets = np.asarray(bins.tile_offsets, dtype=np.int32)
+        return offsets, np.asarray(bins.tile_items, dtype=np.int32), int(offsets[-1])
+    return (np.zeros(ntiles + 1, dtype=np.int32), np.zeros(1, dtype=np.int32),
+            len(seg.radius) * ntiles)
+
+
+def _upload(ctx: Any, a: np.ndarray) -> Any:
+    """A read-only device copy of ``a`` (one element when ``a`` is empty)."""
+    import pyopencl as cl
+    a = np.ascontiguousarray(a)
+    if a.size == 0:
+        a = np.zeros(1, dtype=a.dtype)
+    return cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
+
+
+def _shader_args(ctx: Any, ks: KernelSource, binding: Binding) -> list[Any]:
+    """The kernel arguments the shader itself needs, shared by the render kernel and the
+    pre-pass: its textures' texels and table, then its scalar (interactive) values."""
+    extra: list[Any] = []
+    if ks.iface.textures:
+        tset = TextureSet()
+        for name in ks.iface.textures:
+            bt = binding.textures[name]
+            tset.add(bt.texture, bt.wrap)
+        table = tset.table
+        extra += [_upload(ctx, tset.texels.astype(np.float32)), _upload(ctx, table[:, 0].copy()),
+                  _upload(ctx, table[:, 1].copy()), _upload(ctx, table[:, 2].copy())]
+    scene = binding.scene
+    for ct, name, key in ks.iface.scalar_args:
+        extra.append(_scalar(key, binding.values, scene, ct))
+    return extra
+
+
+def _launch_in_slices(ctx: Any, queue: Any, kern: Any, offsets: np.ndarray, per_tile: int,
+                      progress: bool) -> None:
+    """Run ``kern`` over every tile, one work-group of ``per_tile`` items per tile, in
+    slices of about SLICE_S seconds, so that the progress bar moves and a signal (Ctrl-C,
+    SIGTERM) is acted on promptly: Python runs its handlers only between launches.  A tile
+    costs its beam count plus one; the rate is measured as the render goes, not on the
+    first slice, which also builds the kernel for its work-group size."""
+    import pyopencl as cl
+    ntiles = len(offsets) - 1
     cost = np.cumsum(np.diff(offsets).astype(np.float64) + 1.0)
     min_tiles = 4 * max(1, int(ctx.devices[0].max_compute_units))
     rate = 0.0
-    t_r = time.perf_counter()
     done = 0
-    with Progress(ntiles, options.progress) as bar:
+    with Progress(ntiles, progress) as bar:
         while done < ntiles:
             before = cost[done - 1] if done else 0.0
             end = int(np.searchsorted(cost, before + rate * SLICE_S, side="right"))
             end = min(ntiles, max(end, done + (min_tiles if rate else max(min_tiles, 64))))
             kern.set_arg(4, np.int32(done))
             t_s = time.perf_counter()
-            cl.enqueue_nd_range_kernel(queue, kern, ((end - done) * per_tile,), local)
+            cl.enqueue_nd_range_kernel(queue, kern, ((end - done) * per_tile,), (per_tile,))
             queue.finish()
             if done:
                 rate = (cost[end - 1] - before) / max(time.perf_counter() - t_s, 1e-4)
             done = end
             bar.update(done)
-    cl.enqueue_copy(queue, out, out_buf)
+
+
+def _nan_report(queue: Any, nan_buf: Any, width: int) -> dict[str, Any]:
+    """The first non-finite pixel and its segment, as the debug_nan kernel recorded them."""
+    import pyopencl as cl
+    rep = np.empty(2, dtype=np.int32)
+    cl.enqueue_copy(queue, rep, nan_buf)
     queue.finish()
-    t_render = time.perf_counter() - t_r
-    stats: dict[str, Any] = {"backend": "opencl", "device": ctx.devices[0].name,
-                             "segments": len(seg.radius), "pairs": pairs, "tiles": ntiles,
-                             "build_s": t_build, "bin_s": t_bin, "render_s": t_render,
-                             "total_s": time.perf_counter() - t0, "lanes": options.lanes,
-                             "culled": culled, "cull_error_bound": cull_bound}
-    if nan_buf is not None:
-        rep = np.empty(2, dtype=np.int32)
-        cl.enqueue_copy(queue, rep, nan_buf)
-        queue.finish()
-        if rep[0] >= 0:
-            stats["nan_pixel"] = (int(rep[0] % W), int(rep[0] // W))
-            stats["nan_segment"] = int(rep[1])
-    return RenderResult(out, stats)
+    if rep[0] < 0:
+        return {}
+    return {"nan_pixel": (int(rep[0] % width), int(rep[0] // width)),
+            "nan_segment": int(rep[1])}
 
 
 def queue_prepass(prg: Any, queue: Any, ks: KernelSource, beams_dev: Any, ids_dev: Any,
@@ -294,11 +328,6 @@ def _subset(seg: Any, keep: np.ndarray) -> Any:
             fields[k] = v[keep]
     fields["attributes"] = {k: v[keep] for k, v in seg.attributes.items()}
     return type(seg)(**fields)
-
-
-def _fill_default_attributes(shader: Shader, seg: Any) -> None:
-    from .render_interp import segment_attributes
-    seg.attributes.update(segment_attributes(shader, seg))
 
 
 def _scalar(key: str, values: Mapping[str, Any], scene: Mapping[str, Any], ct: str) -> Any:

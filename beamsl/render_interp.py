@@ -8,28 +8,27 @@ from typing import Any, Mapping
 import numpy as np
 
 from .beams import Beams
+from .bind import Binding, RenderResult
 from .camera import Camera
-from .compiler import Shader
 from .geometry import beam_samples
 from .interp import Interpreter
-from .medium import Medium
-from .render import BoundTexture, Progress, RenderOptions, RenderResult, scene_globals
+from .progress import Progress
 
 PAIRS_PER_CHUNK = 1_000_000
 
 
-def render_interp(shader: Shader, beams: Beams, camera: Camera, medium: Medium,
-                  values: Mapping[str, Any], textures: Mapping[str, BoundTexture],
-                  options: RenderOptions) -> RenderResult:
+def render_interp(binding: Binding, beams: Beams, camera: Camera) -> RenderResult:
+    """Render every pixel x segment pair of ``beams`` seen by ``camera`` in float64."""
     t0 = time.perf_counter()
     cam = np.asarray(camera.position, dtype=np.float64)
     seg = beams.segments(cam, dtype=np.float64)
     dirs = camera.ray_directions().reshape(-1, 3)
     tmax = camera.ray_tmax().reshape(-1)
     npix, nseg = dirs.shape[0], len(seg.radius)
-    interp = Interpreter(shader.program, values, textures)
-    scene = scene_globals(medium, options)
-    attrs = segment_attributes(shader, seg)
+    options = binding.options
+    interp = Interpreter(binding.shader.program, binding.values, binding.textures)
+    scene = binding.scene
+    attrs = binding.attributes(seg)
     out = np.zeros((npix, 3), dtype=np.float64)
     step = max(1, PAIRS_PER_CHUNK // max(nseg, 1))
     hits = 0
@@ -77,20 +76,3 @@ def sample_env(scene: Mapping[str, Any], at: Mapping[str, np.ndarray], dirs: np.
     for name, a in attrs.items():
         env[name] = a[si].T if a.ndim == 2 else a[si]
     return env
-
-
-def segment_attributes(shader: Shader, seg: Any) -> dict[str, np.ndarray]:
-    """Every attribute the shader declares, per segment: from the beam data, else the
-    declared default."""
-    from .fold import fold
-    out: dict[str, np.ndarray] = {}
-    n = len(seg.radius)
-    for p in shader.decl.params:
-        if not p.is_attribute:
-            continue
-        if p.name in seg.attributes:
-            out[p.name] = np.asarray(seg.attributes[p.name], dtype=np.float64)
-        else:
-            v = np.asarray(fold(p.default), dtype=np.float64).reshape(-1)
-            out[p.name] = np.broadcast_to(v, (n, v.size)) if v.size > 1 else np.full(n, v[0])
-    return out

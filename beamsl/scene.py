@@ -25,7 +25,8 @@ from .compiler import Shader, compile
 from .diagnostics import BeamslError
 from .inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited, shown_path
 from .medium import Medium
-from .render import RenderOptions, RenderResult, render, resolve_params
+from .bind import RenderOptions, RenderResult, resolve_params
+from .render import render
 from .scene_schema import MAX_LIST, SCENE_SCHEMA, SPOT_GENERATOR, describe, validator
 
 MAX_NESTING = 32       # levels of objects and lists; the schema needs at most 4

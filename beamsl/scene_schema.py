@@ -19,7 +19,7 @@ from jsonschema import Draft202012Validator
 from .camera import MAX_IMAGE_SIDE
 from .image_io import FORMATS
 from .kernel import BLOCKS
-from .render import TILE_SIZES
+from .bind import TILE_SIZES
 from .shader_kinds import KERNEL_MODELS, PHASE_MODELS
 from .texture import WRAP_MODES
 

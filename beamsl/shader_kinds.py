@@ -1,10 +1,13 @@
-"""What each kind of shader may read (globals) and write (outputs).
+"""The shader kinds: what each kind of shader may read (globals), what it writes (outputs,
+with their defaults), how its outputs combine into its result, and what runs it.
 
-A kind is one table entry, so a second kind of shader (beam generators) is added by
-adding an entry here, not by changing the checker.
+A kind is one entry of ``SHADER_KINDS``, read by the parser (its keyword), the checker,
+the optimiser, the interpreter, the kernel template, ``beamslc info`` and ``--debugnan``;
+a new kind of shader (beam generators) is a new entry, not a change to those stages.
 """
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 from .types import Rate, Type
@@ -30,19 +33,32 @@ class OutputVar:
 
 @dataclass(frozen=True)
 class ShaderKind:
-    name: str
+    """One kind of shader.  Its result is the product of the ``factors`` outputs, in that
+    order, unless the body writes the ``override`` output: then that output alone."""
+
+    name: str  # the keyword declaring a shader of this kind: ``shader NAME(...) { }``
     globals: tuple[GlobalVar, ...]
     outputs: tuple[OutputVar, ...]
+    # what runs it: "render", the render kernel (once per pixel x beam sample, the result
+    # summed into the pixel; kernel.py) and the interpreter renderer
+    runner: str = "render"
+    factors: tuple[str, ...] = field(default=())
+    override: str | None = None
     prelude: tuple[str, ...] = field(default=())  # stdlib files always included
     # outputs only ever multiplied together, and the stdlib function giving the product of
     # their defaults in one (the optimiser's "fuse" pass, for the render kernel only)
     fused_defaults: tuple[tuple[tuple[str, ...], str], ...] = field(default=())
 
-    def global_named(self, name: str) -> GlobalVar | None:
-        for g in self.globals:
-            if g.name == name:
-                return g
-        return None
+    def overridden(self, written: Collection[str]) -> bool:
+        """Whether a body writing the outputs ``written`` replaces the factors' product (so
+        the other outputs keep no default)."""
+        return self.override is not None and self.override in written
+
+    def result_outputs(self, written: Collection[str]) -> tuple[str, ...]:
+        """The outputs whose product, in order, is the result of a body writing ``written``."""
+        if self.override is not None and self.override in written:
+            return (self.override,)
+        return self.factors
 
     def output_named(self, name: str) -> OutputVar | None:
         for o in self.outputs:
@@ -94,7 +110,9 @@ BEAM_OUTPUTS: tuple[OutputVar, ...] = (
 )
 
 SHADER_KINDS: dict[str, ShaderKind] = {
-    "shader": ShaderKind("shader", BEAM_GLOBALS, BEAM_OUTPUTS, prelude=("physical.bsl",),
+    "shader": ShaderKind("shader", BEAM_GLOBALS, BEAM_OUTPUTS, runner="render",
+                         factors=("ft", "fb", "fe", "ff"), override="radiance",
+                         prelude=("physical.bsl",),
                          fused_defaults=((("fb", "fe"), "physical_transmittance"),)),
 }
 

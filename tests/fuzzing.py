@@ -55,6 +55,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import beamsl  # noqa: E402
+from beamsl.bind import opencl_source  # noqa: E402
 from beamsl.diagnostics import BeamslError, CompileError  # noqa: E402
 
 KINDS = ("shader", "scene", "beams", "cli")
@@ -880,11 +881,11 @@ def gen_shader(cid: CaseId, folder: Path, opencl: bool = False, loop: bool = Fal
     def run() -> str:
         sh = beamsl.compile(source, **kw)
         sh.info()
-        src = sh.opencl_source()
+        src = opencl_source(sh)
         if hostile:
             plain = beamsl.compile(text if mode != "file" else Path(source).read_bytes()
                                    .decode("utf-8", "surrogatepass"), filename="plain.bsl")
-            if _strip_c(plain.opencl_source()) != _strip_c(src):
+            if _strip_c(opencl_source(plain)) != _strip_c(src):
                 raise Finding("file name changes the generated C (injection)",
                               f"name {sorted(places)[-1]!r}")
         if loop:
@@ -1117,7 +1118,7 @@ def _scene_run(path: Path, opencl: bool = False) -> str:
     sc = beamsl.load_scene(path)
     pixels = sc.camera.width * sc.camera.height
     nbeams = len(sc.beams)
-    sc.shader.opencl_source(sc.params, sc.medium, sc.options)
+    opencl_source(sc.shader, sc.params, sc.medium, sc.options)
     nseg = len(sc.beams.segments(sc.camera.position).length) if nbeams < IMPOSSIBLE else nbeams
     if not opencl and loop_trips(sc.shader) > MAX_INTERP_TRIPS:
         return f"accepted; interpreter render skipped ({loop_trips(sc.shader)} loop trips)"

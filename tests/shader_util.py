@@ -21,13 +21,15 @@ import pyopencl as cl
 from cl_util import cl_context, cl_queue
 import beamsl
 from beamsl import ast as A
+from beamsl.analysis import value_rates
 from beamsl.codegen_cl import CodeGen, read_runtime
 from beamsl.compiler import Shader
 from beamsl.interp import Interpreter
+from beamsl.kernel import RENDER_GLOBALS
 from beamsl.medium import Medium
 from beamsl.optimise import PASSES, Specialisation
 from beamsl.shader_kinds import SHADER_KINDS
-from beamsl.render import BoundTexture, RenderOptions, resolve_params, scene_globals
+from beamsl.bind import BoundTexture, RenderOptions, resolve_params, scene_globals
 from beamsl.texture import TextureSet
 from beamsl.types import Type
 
@@ -43,7 +45,7 @@ def _c_names() -> dict[str, str]:
     """The C variable the generator reads for each row (asked of CodeGen, so the harness
     follows the render kernel's naming)."""
     gen = CodeGen(A.Block([]), A.ShaderDecl("shader", "t", [], A.Block([])),
-                  SHADER_KINDS["shader"])
+                  SHADER_KINDS["shader"], {}, RENDER_GLOBALS)
     out: dict[str, str] = {}
     for key in SAMPLE_ROWS + BEAM_ROWS:
         name, _, comp = key.partition(".")
@@ -192,7 +194,7 @@ def eval_kernel(shader: Shader, spec: Specialisation | None, lanes: int,
     """The OpenCL source of ``shader``'s evaluation kernel under ``spec`` (not yet built)."""
     passes = tuple(passes) + (() if "inline" in passes else ("inline",))
     body = shader.optimised_body(spec, passes)
-    gen = CodeGen(body, shader.decl, shader.result.kind)
+    gen = CodeGen(body, shader.decl, shader.result.kind, value_rates(body), RENDER_GLOBALS)
     gen.indent = 1
     gen.block(body)
     iface = gen.iface

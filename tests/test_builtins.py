@@ -13,7 +13,7 @@ import beamsl
 from beamsl import ast as A
 from beamsl.builtins import BUILTINS
 from beamsl.interp import Interpreter
-from beamsl.render import BoundTexture
+from beamsl.bind import BoundTexture
 from beamsl.texture import texture_from_array
 from beamsl.types import Type
 from shader_util import checked_expr, eval_expr, expr_shader

@@ -335,7 +335,7 @@ def test_outputs_defined_first_need_no_default() -> None:
 
 def test_radiance_replaces_the_product() -> None:
     sh = beamsl.compile("shader r() { radiance = color(u, v, z); }")
-    assert sh.result.writes_radiance and sh.info()["outputs_physical"] == []
+    assert sh.result.writes_override and sh.info()["outputs_physical"] == []
     assert not any(isinstance(n, A.Call) for n in A.walk(sh.decl.body))
     smp = make_samples(2)
     out = run_interp(sh, smp)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from beamsl.bind import opencl_source
 from beamsl.cli import main
 from beamsl.image_io import read_image
 
@@ -140,7 +141,7 @@ def test_time_flag_animates_a_shader(tmp_path: Path, scene_dir: Path) -> None:
 def test_python_api_gives_the_opencl_source() -> None:
     import beamsl
     sh = beamsl.compile("shader s(float k = 2 [[ interactive ]], float j = 3) { fb = k * j; }")
-    src = sh.opencl_source({"j": 5.0})
+    src = opencl_source(sh, {"j": 5.0})
     assert "p_k" in src and "p_j" not in src and "5.0f" in src
 
 
@@ -211,3 +212,10 @@ def test_scene_output_is_relative_to_the_working_folder(scene_dir: Path, tmp_pat
     r = run(["render", str(scene_dir / "scene.json"), "--quiet"], cwd=work)
     assert r.returncode == 0, r.stderr
     assert (work / "spot_fog.exr").is_file() and not (scene_dir / "spot_fog.exr").exists()
+
+
+def test_compile_param_refusal_names_the_shader(capsys) -> None:
+    shader = str(ROOT / "examples" / "figure5" / "stylised.bsl")
+    assert main(["compile", shader, "--param", "nope=3"]) == 1
+    assert f"{shader}: error: params.nope: shader 'figure5' has no parameter 'nope' (from " \
+           f"--param)" in capsys.readouterr().err

@@ -21,7 +21,8 @@ import pytest
 import beamsl
 from beamsl import ast as A
 from beamsl.builtins import BUILTINS, Overload
-from beamsl.render import BoundTexture, RenderOptions
+from beamsl.bind import BoundTexture, RenderOptions, opencl_source
+from beamsl.analysis import value_rates
 from beamsl.optimise import hoist_per_beam
 from beamsl.printer import body_text
 from beamsl.texture import texture_from_array
@@ -512,8 +513,8 @@ def test_fuse_merges_default_transmittances_only_where_nothing_else_sees_them(sr
     sh = compile_cached(src)
     text = body_text(sh.optimised_body(None, ("fuse",)))
     assert ("physical_transmittance()" in text) == FUSE_CASES[src], text
-    fused = sh.opencl_source(medium=beamsl.Medium(sigma_s=[0.2, 0.3, 0.4]))
-    plain = sh.opencl_source(medium=beamsl.Medium(sigma_s=[0.2, 0.3, 0.4]),
+    fused = opencl_source(sh, medium=beamsl.Medium(sigma_s=[0.2, 0.3, 0.4]))
+    plain = opencl_source(sh, medium=beamsl.Medium(sigma_s=[0.2, 0.3, 0.4]),
                              options=RenderOptions(specialise=False))
     if FUSE_CASES[src]:  # three exps for fb * fe, not six (each chord average adds two)
         assert fused.count("bsl_exp_v(") == plain.count("bsl_exp_v(") - 3
@@ -544,14 +545,15 @@ shader jitter(float amount = 0.3 [[ interactive ]], attribute float seed = 0.25,
 
 def test_per_beam_values_run_once_per_beam_in_a_prepass() -> None:
     sh = compile_cached(HOIST)
-    pre, _ = hoist_per_beam(sh.optimised_body(specialisation_for(sh, None, None)))
+    body = sh.optimised_body(specialisation_for(sh, None, None))
+    pre, _ = hoist_per_beam(body, value_rates(body))
     assert [st.name for st in pre] == ["j", "tint", "k", "w"]
-    src = sh.opencl_source(medium=beamsl.Medium())
+    src = opencl_source(sh, medium=beamsl.Medium())
     render_src, prepass_src = src.split("__kernel void bsl_beam_prepass(")
     assert "bsl_noise1_s(" in prepass_src and "bsl_pow_s(" in prepass_src
     body = render_src[render_src.index("__kernel void bsl_render("):]
     assert "bsl_noise1" not in body and "bsl_pow_s(" not in body
-    assert "bsl_beam_prepass" not in sh.opencl_source(options=RenderOptions(specialise=False))
+    assert "bsl_beam_prepass" not in opencl_source(sh, options=RenderOptions(specialise=False))
     beams, cam, med = _scene()
     beams = beamsl.Beams(beams.start, beams.direction, beams.length, beams.radius, beams.power,
                          attributes={"seed": np.linspace(0.0, 2.0, len(beams.radius))})
@@ -573,7 +575,7 @@ def test_prepass_reads_textures_and_spline_knots() -> None:
                         '    float t = tex(map, fract(float(beamID) * 0.31 + k)).g;\n'
                         '    float s = spline("catmull-rom", t, 0.2, 0.4, 1.0, 0.7, 0.1);\n'
                         '    fb = color(t, s, 1.0) * exp(-sigma_t * v);\n}')
-    assert "bsl_beam_prepass" in sh.opencl_source(medium=beamsl.Medium(), params={"map": "ramp"})
+    assert "bsl_beam_prepass" in opencl_source(sh, medium=beamsl.Medium(), params={"map": "ramp"})
     beams, cam, med = _scene()
     ref = beamsl.render(sh, beams, cam, med, textures=TEXTURES, backend="interp").image
     img = beamsl.render(sh, beams, cam, med, textures=TEXTURES).image

@@ -26,7 +26,7 @@ from beamsl.image_io import read_image, write_image
 from beamsl.inputs import (MAX_BEAM_ARRAY_BYTES, MAX_BEAM_ARRAYS, MAX_SOURCE_BYTES,
                            MAX_TOTAL_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited)
 from beamsl.paths import STDLIB_DIR
-from beamsl.render import resolve_textures
+from beamsl.bind import resolve_textures
 
 SECRET = "TOPSECRET-7f3a9c"
 MAIN = "shader s() { ft = 1; }\n"

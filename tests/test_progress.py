@@ -12,7 +12,7 @@ import sys
 import termios
 from pathlib import Path
 
-from beamsl.render import Progress
+from beamsl.progress import Progress
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,7 +10,7 @@ import pytest
 
 import beamsl
 from beamsl.beams import CurvedBeams
-from beamsl.render import RenderOptions
+from beamsl.bind import RenderOptions
 from reference import camera_rays, spot_single_scatter
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -18,7 +18,7 @@ import beamsl
 from beamsl import budget
 from beamsl.diagnostics import BeamslError, CompileError
 from beamsl.inputs import FileAccess
-from beamsl.render import RenderOptions, resolve_params
+from beamsl.bind import RenderOptions, resolve_params
 from beamsl.scene import load_scene, scene_from_dict, validate_scene
 from beamsl.scene_schema import SCENE_SCHEMA, schema_keys
 
