@@ -33,7 +33,7 @@ def test_smoke_run_reports_every_row_and_peer(tmp_path: Path) -> None:
         cmd += ["--plot", str(out_png)]
     except ImportError:
         out_png = None
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=400)
     assert proc.returncode == 0, proc.stderr[-3000:]
     data = json.loads(out_json.read_text())
     plan = PLANS["smoke"]

@@ -24,3 +24,12 @@ def test_readme_starts_with_install_and_test_commands() -> None:
     assert "pip install" in cmds[0] and "beamslc render" in cmds[0]
     ci = (ROOT / ".ci" / "run").read_text()
     assert cmds[1].strip() in ci
+
+
+def test_readme_architecture_names_every_module() -> None:
+    table = (ROOT / "README.md").read_text().split("## Architecture", 1)[1].split("\n## ", 1)[0]
+    # `beamsl/x.py` and bare `y.py` name modules; `tests/z.py` does not
+    named = set(re.findall(r"beamsl/(\w+)\.py", table) + re.findall(r"(?<![/\w])(\w+)\.py", table))
+    modules = {p.stem for p in (ROOT / "beamsl").glob("*.py")} - {"__init__"}
+    assert modules <= named, f"README's architecture table misses {sorted(modules - named)}"
+    assert named <= modules, f"README names modules that do not exist: {sorted(named - modules)}"
