@@ -164,6 +164,8 @@ def location_problem(text: str, probe: Probe) -> str | None:
         return f"refusal names no input file [{message_shape(text)}]"
     if probe.whole_file or _LINECOL.search(text) or any(_word_in(k, text) for k in probe.keys):
         return None
+    if re.search(r"\btexture '[^']*'", text):   # a texture by the name the shader gives it
+        return None
     # a file the input refers to (a shader, texture, beam file or output named by its path)
     # is at fault as a whole: missing, unreadable, of the wrong kind
     if head.startswith("/") and head != probe.main:
