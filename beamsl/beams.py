@@ -483,7 +483,8 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
         except OSError as err:
             reason = err.strerror or str(err)
             raise BeamslError(f"cannot read beam file: {reason}", where) from None
-        except (ValueError, EOFError, zipfile.BadZipFile) as err:
+        except (ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as err:
+            # NotImplementedError: zipfile's word for a compression method it cannot read
             raise BeamslError(f"not a beamsl beam file (.npz): {err}", where) from None
         if not isinstance(archive, np.lib.npyio.NpzFile):
             raise BeamslError("not a beamsl beam file: expected an .npz archive of arrays",

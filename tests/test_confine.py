@@ -378,3 +378,19 @@ def test_a_read_error_after_the_checks_names_the_file() -> None:
     with pytest.raises(BeamslError) as info:
         beamsl.load_beams("/proc/self/mem")
     assert info.value.where == "/proc/self/mem" and "Input/output error" in info.value.message
+
+
+def test_an_npz_with_an_unknown_compression_method_is_refused(tmp_path) -> None:
+    path = tmp_path / "odd.npz"
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        z.writestr("format.npy", b"\x93NUMPY")
+    data = bytearray(buf.getvalue())
+    for sig, at in ((b"PK\x03\x04", 8), (b"PK\x01\x02", 10)):  # local and central headers
+        i = data.find(sig)
+        data[i + at:i + at + 2] = struct.pack("<H", 99)  # compression method 99
+    path.write_bytes(bytes(data))
+    with pytest.raises(BeamslError) as info:
+        beamsl.load_beams(path)
+    assert info.value.where == str(path)
+    assert "compression method is not supported" in info.value.message
