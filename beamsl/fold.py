@@ -63,7 +63,7 @@ class Evaluator:
             return np.asarray(self(e.obj))[e.index]
         if isinstance(e, A.Call):
             return self.call(e, [self(a) for a in e.args])
-        raise TypeError(type(e).__name__)
+        raise FoldError(type(e).__name__)  # not a value (an index, say): nothing to fold
 
 
 def literal_value(e: A.Literal) -> Any:

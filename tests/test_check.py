@@ -369,3 +369,10 @@ def test_deep_nesting_inside_call_chains_is_a_diagnostic() -> None:
     from beamsl.interp import InterpError
     with pytest.raises(InterpError):
         Interpreter(sh.program).run({"u": np.zeros(1)}, 1)
+
+
+def test_an_index_in_metadata_is_a_diagnostic_not_a_crash() -> None:
+    # the fold of a metadata value meets an index node (found by the long fuzz run)
+    with pytest.raises(CompileError) as info:
+        beamsl.compile("shader s(float a = 1 [[ float max = k[j[0]] ]]) { fb = a; }")
+    assert "E100" in {d.code for d in info.value.diagnostics}
