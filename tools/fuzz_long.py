@@ -9,12 +9,16 @@ CLI input runs the real ``beamslc`` executable in a subprocess, and every
 ``--loop-every``-th shader input is a valid shader with a loop at the int32 limits, rendered
 through OpenCL (where an overflowing counter would hang the kernel).  Bug
 inputs go to ``--bugs`` (one folder per bug class, each case with its files and a
-``case.json`` naming the command that reruns it).
+``case.json`` naming the command that reruns it).  After fixes, ``--recheck`` reruns just
+those inputs and adds their state to the report:
+
+    .venv/bin/python tools/fuzz_long.py --recheck --bugs out/fuzz-bugs --out docs/fuzz.md
 """
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
 import subprocess
@@ -97,14 +101,45 @@ def confirm(t: Tally, jobs: int, keep: Path) -> None:
         t.confirmed[bug] = sum(1 for o in items if again[o.case].status == "bug")
 
 
-def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
+def _commit() -> str:
+    """This tree's commit, and whether beamsl/ has local changes."""
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                                 capture_output=True, text=True).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--", "beamsl"], cwd=ROOT,
                                capture_output=True, text=True).stdout.strip()
     except OSError:
-        commit, dirty = "?", ""
+        return "?"
+    return (commit or "?") + (" with local changes to beamsl/" if dirty else "")
+
+
+RECHECK_HEADING = "## The bug inputs rerun at a later commit"
+
+
+def recheck(bugs: Path, jobs: int, label: str) -> str:
+    """A report section: every bug input saved under ``bugs`` by an earlier run, rerun on
+    this tree, by class: how many are bugs still."""
+    cases: dict[str, dict] = {}
+    for f in sorted(bugs.glob("*/*/case.json")):
+        if f.parent.parent.name != "rerun":
+            d = json.loads(f.read_text(encoding="utf-8"))
+            cases[d["case"]] = d
+    plan = [CaseId(d["kind"], d["seed"], d["index"]) for d in cases.values()]
+    now = {o.case: o for o in fuzzing.run_plan(plan, jobs=jobs)}
+    by: dict[str, list[str]] = defaultdict(list)
+    for case, d in cases.items():
+        by[d["bug"]].append(case)
+    lines = [RECHECK_HEADING, "", f"At commit {label}: each bug input above, run again.", "",
+             "| class | inputs | bugs still | what it says now |", "|---|---:|---:|---|"]
+    for bug, items in sorted(by.items(), key=lambda kv: (-len(kv[1]), kv[0])):
+        still = [now[c] for c in items if now[c].status == "bug"]
+        lines.append(f"| {_cell(bug, 120)} | {len(items)} | {len(still)} | "
+                     f"{_cell(still[0].detail if still else 'fixed')} |")
+    return "\n".join(lines) + "\n"
+
+
+def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
+    commit = args.commit or _commit()
     when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
     lines = [
         "# Fuzzing: the long run",
@@ -117,7 +152,7 @@ def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
         f"Run: `tools/fuzz_long.py --count {args.count} --seed {args.seed} --jobs {args.jobs} "
         f"--opencl-every {args.opencl_every} --proc-every {args.proc_every} --loop-every "
         f"{args.loop_every}` on {when}, "
-        f"commit {commit}{' with local changes to beamsl/' if dirty else ''}, "
+        f"commit {commit}, "
         f"{os.cpu_count()} cores ({platform.machine()}), {wall_s / 60:.0f} minutes.  Each "
         f"input had {fuzzing.SOFT_TIMEOUT_S:.0f} s (the worker's alarm) and "
         f"{fuzzing.HARD_TIMEOUT_S:.0f} s (killed), {fuzzing.BUILD_FACTOR} times those for the "
@@ -179,7 +214,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="one shader input in this many is a valid shader with a loop at the "
                          "int32 limits, rendered through OpenCL (0: none)")
     ap.add_argument("--start", type=int, default=0, help="first input index (to split runs)")
+    ap.add_argument("--commit", help="the commit to name in the report (default: this tree's)")
+    ap.add_argument("--recheck", action="store_true",
+                    help="run no new inputs: rerun the bug inputs saved under --bugs by an "
+                         "earlier run on this tree, and add (or replace) a section in --out")
     args = ap.parse_args(argv)
+    if args.recheck:
+        out = Path(args.out)
+        text = out.read_text(encoding="utf-8").split(RECHECK_HEADING)[0].rstrip() + "\n\n"
+        out.write_text(text + recheck(Path(args.bugs), args.jobs, args.commit or _commit()),
+                       encoding="utf-8")
+        print(f"wrote {out}", file=sys.stderr)
+        return 0
     cases = plan(args.start + args.count, args.seed, args.opencl_every, args.proc_every,
                  args.loop_every)
     cases = cases[args.start:]
