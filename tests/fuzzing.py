@@ -902,7 +902,7 @@ def gen_shader(cid: CaseId, folder: Path, opencl: bool = False, loop: bool = Fal
 
 EXAMPLES = ("spot_fog", "figure4", "figure5", "revival")
 PATH_TRICKS = ["/dev/zero", "../../etc/passwd", "/etc/passwd", "a\nb", "*/", "d*/x", "",
-               ".", "/", "\u00e9", "\ud800", "x" * 10000, "/proc/self/mem", "scene.json",
+               ".", "/", "\u00e9", "\ud800", "x" * 10000, "/proc/self/mem", "scene.json.",
                "~/x", "\x00", "C:\\x", "ramp.png", "spirals.npz", "physical.bsl"]
 _SENTINEL = "\x01FUZZ{}\x01"
 
