@@ -26,11 +26,19 @@ PER_SEED = {"shader": 25, "scene": 35, "beams": 35, "cli": 20,
 # (kind, seed) whose inputs hit a bug not fixed yet: xfail(strict) naming the bug, so the
 # fix that lands turns them into failures to be unmarked.
 KNOWN: dict[tuple[str, int], str] = {}
+# Inputs of the long run (docs/fuzz.md) that found bugs and need no test-module shader (so
+# they stay the same inputs): fixed ones must stay fixed; None, or the open bug's xfail reason.
+REGRESSIONS: dict[CaseId, str | None] = {
+    CaseId("beams", 1, 24510): None,   # NotImplementedError from np.load (zip version 10.9)
+    CaseId("scene", 1, 12109): None,   # "beams": "/" (a folder)
+    CaseId("scene", 1, 17825): "a texture written '/proc/self/mem' is named '/proc/<pid>/mem' "
+                               "(the resolved path) in the refusal, not as the scene wrote it",
+}
 
 
 def _plan() -> list[CaseId]:
     return [CaseId(kind, seed, i) for kind, n in PER_SEED.items()
-            for seed in range(SEEDS) for i in range(n)]
+            for seed in range(SEEDS) for i in range(n)] + list(REGRESSIONS)
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +62,8 @@ def _params() -> list:
 
 @pytest.mark.parametrize("kind,seed", _params())
 def test_fuzz(outcomes: list[Outcome], kind: str, seed: int) -> None:
-    mine = [o for o in outcomes if o.kind == kind and o.seed == seed]
+    mine = [o for o in outcomes if o.kind == kind and o.seed == seed
+            and o.index < PER_SEED[kind]]
     assert len(mine) == PER_SEED[kind]
     s = summarise(mine)
     line = fuzzing.one_line(s)
@@ -62,6 +71,15 @@ def test_fuzz(outcomes: list[Outcome], kind: str, seed: int) -> None:
     bugs = [f"{o.case}: {o.bug}: {o.detail[:300]!r} (rerun: .venv/bin/python tests/fuzzing.py "
             f"repro {o.kind} {o.seed} {o.index})" for o in mine if o.status == "bug"]
     assert not bugs, line + "\n" + "\n".join(bugs)
+
+
+@pytest.mark.parametrize("cid", [
+    pytest.param(c, id=str(c).replace("/", "-"),
+                 marks=[pytest.mark.xfail(strict=True, reason=r)] if r else [])
+    for c, r in REGRESSIONS.items()])
+def test_long_run_regressions(outcomes: list[Outcome], cid: CaseId) -> None:
+    (o,) = [o for o in outcomes if o.case == str(cid)]
+    assert o.status != "bug", f"{o.case}: {o.bug}: {o.detail[:300]!r}"
 
 
 def test_fuzz_plan_covers_every_outcome(outcomes: list[Outcome]) -> None:
