@@ -87,14 +87,17 @@ def _decode_string(raw: str) -> tuple[str, int] | tuple[None, int]:
 
 class Lexed:
     """The lexer's result: the tokens, the brackets left open at the end, the first
-    bracket nested more than MAX_NESTING deep (if any), and where each opening bracket that
-    has a matching closing one is closed (``closer_of``: id of the opener -> token index)."""
+    bracket nested more than MAX_NESTING deep (if any; the tokens stop there, as clang's
+    bracket limit is fatal: recovering inside 10^5 open brackets would take seconds), and where each opening bracket that
+    has a matching closing one is closed (``closer_of``: id of the opener -> token index).
+    ``prelude_end`` is the index of the first token after the prelude files."""
 
     def __init__(self) -> None:
         self.toks: list[Tok] = []
         self.unclosed: list[Tok] = []
         self.too_deep: Tok | None = None
         self.closer_of: dict[int, int] = {}
+        self.prelude_end = 0
 
 
 def lex(pp: Preprocessed) -> Lexed:
@@ -107,7 +110,11 @@ def lex(pp: Preprocessed) -> Lexed:
     keywords = KEYWORDS
     punct = PUNCT
     last_pos: Pos = (pp.files[0] if pp.files else "<string>", 1, 1, 1, 1)
-    for line, segs in zip(pp.lines, pp.maps):
+    for n, (line, segs) in enumerate(zip(pp.lines, pp.maps)):
+        if n == pp.prelude_lines:
+            out.prelude_end = len(toks)
+        if out.too_deep is not None:
+            break
         simple = len(segs) == 1 and not segs[0].end_col
         s0 = segs[0]
         fname, lno, base = s0.file, s0.line, s0.col
@@ -137,8 +144,9 @@ def lex(pp: Preprocessed) -> Lexed:
                 add(t)
                 if ty in OPENERS:
                     brackets.append(t)
-                    if len(brackets) > MAX_NESTING and out.too_deep is None:
+                    if len(brackets) > MAX_NESTING:
                         out.too_deep = t
+                        break
                 elif ty in CLOSERS:
                     want = CLOSERS[ty]
                     for k in range(len(brackets) - 1, -1, -1):
@@ -149,6 +157,8 @@ def lex(pp: Preprocessed) -> Lexed:
             else:
                 add(_literal_token(kind, text, where, segs, start))
             last_pos = where
+    if pp.prelude_lines >= len(pp.lines) and out.too_deep is None:
+        out.prelude_end = len(toks)
     f, _, _, el, ec = last_pos
     add(Tok("$END", "", (f, el, ec, el, ec + 1)))
     out.unclosed = brackets

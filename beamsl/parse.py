@@ -84,7 +84,8 @@ def parse_source(text: str, filename: str, sink: DiagnosticSink, *,
             reported = True
             sink.error("E013", f"nesting too deep: brackets may nest at most {MAX_NESTING} levels",
                        tok_span(lexed.too_deep))
-        items = RecoveringParser(lexed, sink, quiet_at_end=pp.cut_short).run()
+        items = RecoveringParser(lexed, sink,
+                                 quiet_at_end=pp.cut_short or reported).run()
         limit_nesting(items, sink, reported)
     except Exception as e:  # a bug here must still not show the user a traceback
         sink.error("E099", f"internal parser error ({type(e).__name__}: {e}); please report it",
@@ -145,6 +146,7 @@ class RecoveringParser:
         self.values: list[Any] = []
         self.reported = 0
         self.recoveries = 0
+        self.floor = 1  # recovery pops no state below this: the prelude's items are complete
 
     def _feed(self, tok: Tok) -> Any:
         """Shift ``tok`` after the reductions it calls for; at $END return the result."""
@@ -186,8 +188,11 @@ class RecoveringParser:
         i = 0
         quiet_until = -1
         feed = self._feed
+        prelude_end = self.lexed.prelude_end
         while True:
             tok = toks[i]
+            if i == prelude_end and i:
+                self._close_prelude()
             try:
                 if tok.type == "$END":
                     return feed(tok)
@@ -215,8 +220,34 @@ class RecoveringParser:
                 nxt = self._recover(i) if tok.type != "$END" else self._close_at_end()
                 if nxt is None:
                     return self._harvest()
+                for k in range(i + 1, nxt):  # a bad character is an error wherever it is
+                    if toks[k].type == "BAD" and self.reported < MAX_SYNTAX_ERRORS:
+                        self._report(k, set())
                 i = nxt
                 quiet_until = i + 3
+
+    def _close_prelude(self) -> None:
+        """Make the reductions a new top-level item would (a const here), so that the
+        prelude's last item is complete and a recovery in the user's text cannot reopen it."""
+        stack, values, actions = self.stack, self.values, self.tables.actions
+        while True:
+            act = actions[stack[-1]].get("CONST")
+            if act is None:
+                return
+            if act.__class__ is int:
+                self.floor = len(stack)
+                return
+            size, origin, rule = act
+            if rule is None:
+                return
+            if size:
+                children = values[-size:]
+                del stack[-size:]
+                del values[-size:]
+            else:
+                children = []
+            values.append(self.callbacks[rule](children))
+            stack.append(actions[stack[-1]][origin])
 
     def _report(self, i: int, expected: set[str]) -> None:
         tok = self.toks[i]
@@ -270,8 +301,9 @@ class RecoveringParser:
                 if tables.accepted(stack, [ins] + window) == 1 + len(window):
                     self._feed(self._synthetic(ins, i))
                     return i
-        lowest = max(1, len(stack) - _MAX_POP)
-        depths = [*range(len(stack), lowest - 1, -1), *([1] if lowest > 1 else [])]
+        floor = self.floor
+        lowest = max(floor, len(stack) - _MAX_POP)
+        depths = [*range(len(stack), lowest - 1, -1), *([floor] if lowest > floor else [])]
         brackets = _KeptBrackets(self.values, self.lexed.closer_of)
         first: tuple[int, int] | None = None
         for j in range(i, len(toks)):

@@ -81,13 +81,15 @@ class Preprocessed:
 
     ``cut_short`` is set when the main file ends inside an unterminated comment or a skipped
     ``#if`` block: the text stops early for a reason already reported, so the parser should
-    not report the end of file again.
+    not report the end of file again.  The first ``prelude_lines`` lines are the shader
+    kind's prelude files.
     """
 
     lines: list[str]
     maps: list[tuple[Segment, ...]]
     files: list[str]
     cut_short: bool = False
+    prelude_lines: int = 0
 
     @property
     def text(self) -> str:
@@ -364,8 +366,9 @@ class Preprocessor:
                                         f"stdlib folder {self.stdlib_dir}", None)
                 continue
             self._include(found, None)
+        prelude_lines = len(self.lines)
         self._process(main, None)
-        return Preprocessed(self.lines, self.maps, self.files, self.cut_short)
+        return Preprocessed(self.lines, self.maps, self.files, self.cut_short, prelude_lines)
 
     # ------------------------------------------------------------ files
 

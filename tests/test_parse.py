@@ -594,6 +594,30 @@ def test_deep_nesting_is_an_error_not_a_crash(src: str):
         assert max_depth(prog) <= MAX_NESTING + 4  # Program, item, body, levels, placeholder
 
 
+def test_brackets_past_the_limit_stop_the_tokens() -> None:
+    # like clang's bracket limit, fatal: recovering inside 200 000 open brackets took 15 s
+    from beamsl.lex import lex
+    from beamsl.preprocess import preprocess
+    n = 200_000
+    src = "shader t() { vector p = 0.5" + "(" * n + ";" + ")" * n + "; }"
+    sink = DiagnosticSink()
+    lexed = lex(preprocess(src, "deep.bsl", sink))
+    assert lexed.too_deep is not None and len(lexed.toks) < MAX_NESTING + 16
+    prog, sink = parse(src)
+    assert codes(sink).count("E013") == 1 and "E099" not in codes(sink)
+
+
+@pytest.mark.parametrize("src", ["= 1;", "(1);", "1;", "}", "shader t() { } = 2;"])
+def test_an_error_after_the_prelude_does_not_reopen_its_last_item(src: str) -> None:
+    # recovery used to pop back into the stdlib's last function and blame it (E020)
+    import beamsl
+    with pytest.raises(beamsl.CompileError) as info:
+        beamsl.compile(src)
+    diags = info.value.diagnostics
+    assert all(d.span.file == "<string>" for d in diags), [str(d) for d in diags]
+    assert [d.code for d in diags][:1] == ["E010"]
+
+
 def max_depth(node: ast.Node) -> int:
     """Depth of the AST, measured recursively as later passes would walk it."""
     best = 0
