@@ -250,9 +250,13 @@ class Checker:
                 m.value = True
                 continue
             mt = _type_of(m.type_name) if m.type_name else None
+            errors = self.sink.error_count
             self._expr(m.value_expr)
             if mt is not None:
                 self._coerce(m.value_expr, mt, f"metadata '{m.name}'")
+            if self.sink.error_count > errors:
+                m.value = None  # already reported; folding an ill-typed value means nothing
+                continue
             value = self._fold(m.value_expr, "E120",
                                f"metadata '{m.name}' must be a compile-time constant")
             m.value = _plain(value)

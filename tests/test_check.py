@@ -376,3 +376,14 @@ def test_an_index_in_metadata_is_a_diagnostic_not_a_crash() -> None:
     with pytest.raises(CompileError) as info:
         beamsl.compile("shader s(float a = 1 [[ float max = k[j[0]] ]]) { fb = a; }")
     assert "E100" in {d.code for d in info.value.diagnostics}
+
+
+@pytest.mark.parametrize("meta, code", [
+    ('string help = -"gain"', "E106"), ('string help = "a" + 1', "E121"),
+    ('string help = !"x"', "E106"), ('float min = "a" < "b"', "E121"),
+    ('float min = "a"', "E104")])
+def test_ill_typed_metadata_is_reported_not_folded(meta: str, code: str) -> None:
+    # the folder ran on the ill-typed value and raised ValueError (found by the long fuzz run)
+    with pytest.raises(CompileError) as info:
+        beamsl.compile(f"shader s(float a = 1 [[ {meta} ]]) {{ fb = a; }}")
+    assert [d.code for d in info.value.diagnostics] == [code]
