@@ -28,6 +28,7 @@ from .medium import Medium
 from .bind import RenderOptions, RenderResult, resolve_params
 from .render import render
 from .scene_schema import MAX_LIST, SCENE_SCHEMA, SPOT_GENERATOR, describe, validator
+from .texture import load_texture
 
 MAX_NESTING = 32       # levels of objects and lists; the schema needs at most 4
 MAX_ENTRIES = MAX_LIST  # keys of one object, entries of one list
@@ -422,12 +423,16 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
     textures: dict[str, Any] = {}
     for name, entry in d.get("textures", {}).items():
         key = _join("textures", name)
-        if isinstance(entry, str):
-            textures[name] = str(_file(entry, key, base, access, where))
-        else:
-            textures[name] = {"file": str(_file(entry["file"], _join(key, "file"), base,
-                                                access, where)),
-                              "wrap": entry.get("wrap", "periodic")}
+        ref, file_key = (entry, key) if isinstance(entry, str) else \
+            (entry["file"], _join(key, "file"))
+        file = str(_file(ref, file_key, base, access, where))
+        try:  # read now, so a bad file is refused with its key before any render
+            load_texture(file, access=access)
+        except BeamslError as exc:
+            raise BeamslError(f"{file_key}: texture {shown_path(ref)}: {exc.message}",
+                              where) from None
+        textures[name] = file if isinstance(entry, str) else \
+            {"file": file, "wrap": entry.get("wrap", "periodic")}
     output = d.get("output")
     if output is not None:
         # like -o: relative to the working folder, so rendering a scene from a library or a
@@ -490,7 +495,12 @@ def _beams(spec: Any, key: str, base: Path, access: FileAccess, where: str,
         return Beams.concat([_beams(s, _join(key, i), base, access, where, medium)
                              for i, s in enumerate(spec)])
     if isinstance(spec, str):
-        return load_beams(_file(spec, key, base, access, where))
+        file = _file(spec, key, base, access, where)
+        try:
+            return load_beams(file)
+        except BeamslError as exc:
+            raise BeamslError(f"{key}: beam file {shown_path(spec)}: {exc.message}",
+                              where) from None
     from .generate import spot_light_beams
     bounds = spec.get("bounds")
     with _at(key, where):

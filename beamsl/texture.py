@@ -150,7 +150,10 @@ def load_texture(path: str | os.PathLike[str], *, access: FileAccess = UNCONFINE
     cached = _CACHE.get(key)
     if cached is not None:
         return cached
-    pixels = read_image(resolved)
+    try:
+        pixels = read_image(resolved)
+    except BeamslError as e:  # named as written: /proc/self/mem, not /proc/<pid>/mem
+        raise BeamslError(e.message.replace(str(resolved), where), where) from None
     row = pixels[0]
     if row.shape[1] >= 3:
         row = row[:, :3]

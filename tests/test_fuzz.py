@@ -31,8 +31,7 @@ KNOWN: dict[tuple[str, int], str] = {}
 REGRESSIONS: dict[CaseId, str | None] = {
     CaseId("beams", 1, 24510): None,   # NotImplementedError from np.load (zip version 10.9)
     CaseId("scene", 1, 12109): None,   # "beams": "/" (a folder)
-    CaseId("scene", 1, 17825): "a texture written '/proc/self/mem' is named '/proc/<pid>/mem' "
-                               "(the resolved path) in the refusal, not as the scene wrote it",
+    CaseId("scene", 1, 17825): None,   # texture '/proc/self/mem' named as /proc/<pid>/mem
 }
 
 

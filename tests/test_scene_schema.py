@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import re
 import shutil
 import sys
@@ -427,3 +428,23 @@ def test_depth_images_follow_a_size_override(scene_dir: Path) -> None:
     assert err.where == str(path)
     assert err.message == ("camera.depth: must have shape (height, width) = (18, 8), "
                            "got (18, 32)")
+
+
+@pytest.mark.parametrize("key, value, start", [
+    ("beams", "scene.json", "beams: beam file 'scene.json': not a beamsl beam file"),
+    ("beams", "junk.npz", "beams: beam file 'junk.npz': not a beamsl beam file"),
+    ("textures", {"ramp": "junk.png"}, "textures.ramp: texture 'junk.png': cannot read image"),
+    ("textures", {"ramp": {"file": "/proc/self/mem"}},
+     "textures.ramp.file: texture '/proc/self/mem': cannot read image"),
+])
+def test_a_bad_file_the_scene_names_is_refused_with_its_key(scene_dir: Path, key: str,
+                                                            value: Any, start: str) -> None:
+    # the refusal named only the file (for /proc/self/mem, as /proc/<pid>/mem), not the
+    # scene or its key (found by the long fuzz run)
+    (scene_dir / "junk.npz").write_bytes(b"hello")
+    (scene_dir / "junk.png").write_bytes(b"\x89PNG not really")
+    path = _write(scene_dir, {**BASE, key: value})
+    err = _refusal(path)
+    assert err.where == str(path)
+    assert err.message.startswith(start), err.message
+    assert f"/proc/{os.getpid()}/" not in err.message
