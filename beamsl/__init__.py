@@ -4,20 +4,23 @@
     shader = beamsl.compile("examples/spot_fog/physical.bsl")
     image = beamsl.render(shader, beams, camera, medium).image
 
-Shaders are checked by the front end (``parse`` -> ``check``), specialised per scene by
-``optimise``, turned into OpenCL C by ``codegen_cl``/``kernel`` and run by ``render_cl``
-(or by the float64 reference interpreter, ``interp``).
+The package reads as the pipeline: ``base`` (messages, user files, images), ``lang`` (the
+front end: preprocess, parse, check; the op, builtin and shader-kind tables; folding and
+the float64 interpreter), ``compiler`` (analyses, optimiser passes, OpenCL code and the
+kernel's source; ``compile`` -> ``Shader``), ``renderer`` (scene data, binning, binding a
+shader to a scene, the OpenCL and interpreter backends), ``generation`` (making beams) and
+``io`` (scene files), with the CLI (``cli``) and this public API on top.
 """
 from __future__ import annotations
 
-from .beams import Beams, load_beams, save_beams
-from .camera import Camera
-from .compiler import ParamInfo, Shader, compile
-from .diagnostics import BeamslError, CompileError, Diagnostic
-from .inputs import FileAccess
-from .medium import Medium
-from .render import RenderOptions, RenderResult, render
-from .scene import Scene, load_scene
+from .base.diagnostics import BeamslError, CompileError, Diagnostic
+from .base.inputs import FileAccess
+from .compiler.shader import ParamInfo, Shader, compile
+from .io.scene import Scene, load_scene
+from .renderer.beams import Beams, load_beams, save_beams
+from .renderer.camera import Camera
+from .renderer.medium import Medium
+from .renderer.render import RenderOptions, RenderResult, render
 
 __version__ = "0.1.0"
 

@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from .diagnostics import BeamslError, CompileError, diagnostics_json, format_diagnostic
-from .inputs import UNCONFINED, FileAccess
+from .base.diagnostics import BeamslError, CompileError, diagnostics_json, format_diagnostic
+from .base.inputs import UNCONFINED, FileAccess
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -171,7 +171,7 @@ def _access(args: argparse.Namespace, anchor: str) -> FileAccess:
 
 
 def _compile(args: argparse.Namespace, path: str):
-    from .compiler import compile as bsl_compile
+    from .compiler.shader import compile as bsl_compile
     return bsl_compile(Path(path), defines=_defines(args.defines), include=args.include,
                        disabled_warnings=_silenced(args), werror=args.werror,
                        access=_access(args, path))
@@ -229,30 +229,28 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
-    from .optimise import PASSES, RENDER_PASSES, Specialisation
-    from .printer import body_text, program_text
+    from .compiler.optimise import PASSES
+    from .lang.printer import body_text, program_text
+    from .renderer.bind import RenderOptions, render_passes, resolve_params, specialisation
     sh = _compile(args, args.file)
     _print_diags(sh.diagnostics, sh.sources, False)
     spec = None
-    passes = PASSES if args.opt0 else RENDER_PASSES  # what the renderer would build
-    if not args.opt0:
+    passes = PASSES
+    if not args.opt0:  # what the renderer would build (for any scene, without one)
         values: dict[str, Any] = {}
-        scene: dict[str, Any] = {}
+        medium, options = None, RenderOptions()
         if args.scene:
-            from .bind import resolve_params, scene_globals
-            from .scene import load_scene
+            from .io.scene import load_scene
             sc = load_scene(args.scene, {"shader": args.file}, access=_access(args, args.scene))
             values = resolve_params(sh, {**sc.params, **_params(args.param)})
-            scene = scene_globals(sc.medium, sc.options)
+            medium, options = sc.medium, sc.options
         elif args.param:
-            from .bind import resolve_params
             try:
                 values = resolve_params(sh, _params(args.param))
             except BeamslError as exc:
                 raise BeamslError(f"{exc.message} (from --param)", args.file) from None
-        interactive = {p.name for p in sh.decl.params if p.interactive}
-        spec = Specialisation({k: v for k, v in values.items() if k not in interactive},
-                              scene, interactive)
+        spec = specialisation(sh, values, medium, options)
+        passes = render_passes(options)
     if args.emit == "ast":
         text = program_text(sh.program, typed=False)
     elif args.emit == "ir":
@@ -262,7 +260,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
     else:
         text = sh.kernel(spec, lanes=args.lanes, passes=passes).source
     if args.output:
-        from .atomic import atomic_write_text
+        from .base.atomic import atomic_write_text
         atomic_write_text(args.output, text)
     else:
         sys.stdout.write(text)
@@ -270,8 +268,8 @@ def cmd_compile(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from .image_io import write_image
-    from .scene import load_scene
+    from .base.images import write_image
+    from .io.scene import load_scene
     ov: dict[str, Any] = {"params": _params(args.param), "render": {}, "origin": {
         "params": "--param", "defines": "-D", "size": "--size", "shader": "--shader",
         "render.lanes": "--lanes", "render.cull_tolerance": "--cull", "render.time": "--time",
@@ -328,7 +326,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 def _check_output(output: str) -> None:
     """Refuse an output the render could not write, before spending the render on it."""
-    from .image_io import image_format
+    from .base.images import image_format
     image_format(output)
     folder = Path(output).parent
     if not folder.is_dir():
@@ -338,11 +336,11 @@ def _check_output(output: str) -> None:
 
 
 def _explain_nan(scene: Any, res: Any, args: argparse.Namespace) -> str:
-    """The --debugnan message: pixel, beam and first shader line (beamsl.debugnan)."""
+    """The --debugnan message: pixel, beam and first shader line (beamsl.renderer.debugnan)."""
     import numpy as np
     if args.backend == "opencl" and "nan_pixel" in res.stats:
-        from .debugnan import explain_nan
-        from .bind import RenderOptions
+        from .renderer.debugnan import explain_nan
+        from .renderer.bind import RenderOptions
         opts = RenderOptions(**{**vars(scene.options), "device": args.device})
         rep = explain_nan(scene.shader, scene.beams, scene.camera, scene.medium,
                           scene.params, scene.textures, opts, result=res,
@@ -364,7 +362,7 @@ def _jsonable(v: Any) -> Any:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``beamslc``; returns the exit status."""
     if argv is None:  # the process's entry point, not a call from a host program
-        from .atomic import install_signal_handlers
+        from .base.atomic import install_signal_handlers
         install_signal_handlers()  # SIGTERM/SIGHUP unwind (temporaries go), exit 143/129
     ap = _parser()
     argv = list(sys.argv[1:] if argv is None else argv)

@@ -52,7 +52,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 import beamsl  # noqa: E402
-from beamsl.binning import bin_segments  # noqa: E402
+from beamsl.renderer.binning import bin_segments  # noqa: E402
 
 from benchmarks import scenes  # noqa: E402
 
@@ -468,7 +468,7 @@ shader jitter(float amount = 0.3)
 def ablation(size: tuple[int, int, int], repeats: int = 3) -> list[dict[str, Any]]:
     """Kernel and total time of the spot scene with one render optimisation left out at a
     time (``RenderOptions.passes``; binning off is column (1) of the main table)."""
-    from beamsl.optimise import RENDER_PASSES
+    from beamsl.compiler.optimise import RENDER_PASSES
     width, height, count = size
     scene = scenes.SpotFog()
     cam = scenes.camera(width, height)

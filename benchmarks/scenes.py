@@ -1,7 +1,7 @@
 """The benchmark's standard scenes, their cameras and their error references.
 
 - ``SpotFog``: a physical spot light in a bounded fog box, beams from
-  ``beamsl.generate.spot_light_beams``; its reference is tests/reference.py's float64
+  ``beamsl.generation.spot.spot_light_beams``; its reference is tests/reference.py's float64
   quadrature of the single-scattered radiance (cached on disk).
 - ``CurvedArt``: art-directed curved beams (a twisting tube of polylines filled with a
   low-discrepancy set of curves) through a shader using ``spline`` and ``noise``; its
@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import beamsl
-from beamsl import paths
-from beamsl.beams import CurvedBeams
-from beamsl.generate import spot_light_beams
+from beamsl.base import paths
+from beamsl.generation.spot import spot_light_beams
+from beamsl.renderer.beams import CurvedBeams
 
 from .peers import Medium as PeerMedium
 from .peers import SpotLight

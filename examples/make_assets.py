@@ -39,7 +39,7 @@ def spirals(n: int = 120, verts: int = 48, seed: int = 3) -> None:
     offsets = np.arange(0, n * verts + 1, verts)
     radius = np.tile(0.02 + 0.06 * t, n)
     power = np.full((n * verts, 3), 0.6)
-    curves = beamsl.beams.CurvedBeams(vertices, offsets, radius, power,
+    curves = beamsl.renderer.beams.CurvedBeams(vertices, offsets, radius, power,
                                       attributes={"hue": np.array(hue)})
     beamsl.save_beams(beamsl.Beams(curves=curves), HERE / "revival" / "spirals.npz")
 

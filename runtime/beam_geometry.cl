@@ -1,4 +1,4 @@
-/* beamsl runtime: the beam x ray sample of docs/geometry.md in float32 (beamsl/geometry.py
+/* beamsl runtime: the beam x ray sample of docs/geometry.md in float32 (beamsl/renderer/geometry.py
  * is the float64 reference).  Rays vary per lane; the beam segment is scalar.
  *
  * bsl_beam_prepare() holds everything that depends on the segment alone, so a kernel that
@@ -57,7 +57,7 @@ BSL_FORCE_INLINE BslBeam bsl_beam_prepare(float wx, float wy, float wz, float dx
     return b;
 }
 
-/* Taylor coefficients, in powers of h^2, of beamsl/geometry.py's CHORD_FUNCTIONS over
+/* Taylor coefficients, in powers of h^2, of beamsl/renderer/geometry.py's CHORD_FUNCTIONS over
  * their power of h: enough terms for float32 rounding on h in [0, pi/2]. */
 __constant float BSL_CHORD_A[6] = {
     0.333333343f, -0.0333333351f, 0.00119047624f, -2.20458551e-05f, 2.50521083e-07f,
@@ -115,7 +115,7 @@ BSL_FORCE_INLINE vfloat bsl_sincos_half_pi(vfloat h, vfloat *c)
  * times its standard deviation, both over dx (0 and 1/2 for a constant density).
  * dx = x1 - x0 comes from the interval's length, never from subtracting x0 and x1 (their
  * absolute errors can dwarf dx for near-parallel pairs); see tube_chord_moments in
- * beamsl/geometry.py for the derivation.  One arctangent, of a ratio in [0, 1]. */
+ * beamsl/renderer/geometry.py for the derivation.  One arctangent, of a ratio in [0, 1]. */
 BSL_FORCE_INLINE vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, int kernel_model,
                               vfloat *offset, vfloat *width)
 {

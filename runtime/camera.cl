@@ -1,4 +1,4 @@
-/* beamsl runtime: pinhole camera rays of docs/geometry.md (beamsl/camera.py is the reference).
+/* beamsl runtime: pinhole camera rays of docs/geometry.md (beamsl/renderer/camera.py is the reference).
  * The basis (forward f, right r, true up t), k = tan(fov/2) and the aspect W/H are uniform;
  * pixel coordinates vary per lane (py = 0 is the top row).
  */

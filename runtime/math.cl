@@ -1,4 +1,4 @@
-/* Math with beamsl's defined edge cases (beamsl/semantics.py is the reference):
+/* Math with beamsl's defined edge cases (beamsl/lang/semantics.py is the reference):
  * division by zero gives 0, sqrt/log/pow/acos never produce NaN from a legal float,
  * exp saturates.  Each function exists for scalars (_s) and lanes (_v).
  */
@@ -114,7 +114,7 @@ inline vint bsl_ftoi_v(vfloat x) { return select(BSL_CONVERT_VINT_SAT(x), (vint)
 #define bsl_ftoi_v bsl_ftoi_s
 #endif
 
-/* 32-bit int arithmetic wraps (two's complement), as in beamsl/semantics.py; signed
+/* 32-bit int arithmetic wraps (two's complement), as in beamsl/lang/semantics.py; signed
  * overflow is undefined in C, so it is done on the unsigned bit patterns. */
 inline int bsl_iadd_s(int a, int b) { return as_int(as_uint(a) + as_uint(b)); }
 inline int bsl_isub_s(int a, int b) { return as_int(as_uint(a) - as_uint(b)); }

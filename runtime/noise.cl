@@ -1,4 +1,4 @@
-/* beamsl runtime: gradient noise, cell noise and integer hashes (twin of beamsl/noise.py).
+/* beamsl runtime: gradient noise, cell noise and integer hashes (twin of beamsl/lang/noise.py).
  *
  * Integer work is lowbias32 in wrapping uint arithmetic, so cells and hashes equal the
  * NumPy values exactly; the float parts agree to float32 rounding.  Lattice coordinates

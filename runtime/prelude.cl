@@ -120,7 +120,7 @@ typedef uint16 vuint;
  * a CPU every vector select/fmin/fmax/fabs/clamp/any/sqrt/exp is an out-of-line call, and
  * as x86-64 has no callee-saved vector registers each call spills every live vfloat.
  * Semantics are unchanged except for NaN operands of fmin/fmax (these propagate a NaN
- * first operand, as beamsl/semantics.py does).  BSL_VSQRT and BSL_SSQRT (scalars) are
+ * first operand, as beamsl/lang/semantics.py does).  BSL_VSQRT and BSL_SSQRT (scalars) are
  * LLVM's sqrt intrinsic: a call in the beam loop would spill every live vector. */
 #if defined(BSL_INLINE_BUILTINS) && defined(__clang__)
 #undef select

@@ -1,4 +1,4 @@
-/* beamsl runtime: spline(basis, t, knots) (twin of beamsl/spline.py, which documents the
+/* beamsl runtime: spline(basis, t, knots) (twin of beamsl/lang/spline.py, which documents the
  * bases).  n >= 4 knots, n - 3 segments, t clamped to [0, 1] (NaN reads as 0); fewer
  * than 4 knots or an unknown basis code give NaN (the compiler rejects both earlier).
  *

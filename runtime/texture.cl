@@ -1,8 +1,8 @@
-/* beamsl runtime: 1D RGB texture lookups (twin of beamsl/texture.py).
+/* beamsl runtime: 1D RGB texture lookups (twin of beamsl/renderer/texture.py).
  *
  * texels: flat RGB float32 of a TextureSet; texel i of a texture is at
  * texels[3 * (offset + i) + c].  s in [0, 1] spans the texture, texel i is centred at
- * (i + 0.5) / width, filtering is linear.  Wrap codes below match beamsl.texture.
+ * (i + 0.5) / width, filtering is linear.  Wrap codes below match beamsl.renderer.texture.
  * s is first clamped to +-2^20 (NaN reads as -2^20), then reduced exactly by the nearest
  * multiple of the period (periodic 1, mirror 2) or clamped to [-1, 2] (clamp, black), so
  * indices never overflow.  The texel position s * width - 0.5 is split into its integer

@@ -15,12 +15,12 @@ from typing import Sequence
 import numpy as np
 import pyopencl as cl
 
-from beamsl.paths import RUNTIME_DIR
+from beamsl.base.paths import RUNTIME_DIR
 
 
 def cl_context() -> cl.Context:
     """The renderer's context (its device choice and its bounded PoCL cache)."""
-    from beamsl.render_cl import get_context
+    from beamsl.renderer.opencl import get_context
     return get_context(None)
 
 

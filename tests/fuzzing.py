@@ -55,8 +55,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import beamsl  # noqa: E402
-from beamsl.bind import opencl_source  # noqa: E402
-from beamsl.diagnostics import BeamslError, CompileError  # noqa: E402
+from beamsl.base.diagnostics import BeamslError, CompileError  # noqa: E402
+from beamsl.renderer.bind import opencl_source  # noqa: E402
 
 KINDS = ("shader", "scene", "beams", "cli")
 BEAMSL_DIR = str(ROOT / "beamsl")
@@ -344,7 +344,9 @@ def pick_source(rng: random.Random) -> tuple[str, str]:
 
 
 def _vocabulary() -> dict[str, list[str]]:
-    from beamsl import builtins, lex, shader_kinds
+    from beamsl.lang import builtins
+    from beamsl.lang import lex
+    from beamsl.lang import shader_kinds
     kind = shader_kinds.SHADER_KINDS["shader"]
     return {
         "keyword": sorted(lex.KEYWORDS),
@@ -500,8 +502,9 @@ class TypedGen:
                  "1073741824", "65536", "65537", "100"]
 
     def __init__(self, rng: random.Random) -> None:
-        from beamsl import builtins, shader_kinds
-        from beamsl.types import Type
+        from beamsl.lang import builtins
+        from beamsl.lang import shader_kinds
+        from beamsl.lang.types import Type
         self.rng, self.T = rng, Type
         kind = shader_kinds.SHADER_KINDS["shader"]
         self.globals: dict[Any, list[str]] = {}
@@ -761,7 +764,7 @@ def loop_trips(shader: Any) -> int:
     """An upper bound on the loop iterations of one evaluation (the product of every
     loop's proven trip count): the interpreter takes ~1 ms per iteration, so a legal
     65536-trip loop is a minute there, not a hang."""
-    from beamsl import ast as A
+    from beamsl.lang import ast as A
     n = 1
     for node in A.walk(shader.program):
         if isinstance(node, A.For):

@@ -119,7 +119,7 @@ def main(argv: list[str]) -> int:
                  or bias_angles(text) != len(nc.BIAS_ANGLES))
         print(f"{DOC}: {'stale' if stale else 'up to date'}")
         return int(stale)
-    from beamsl.render_cl import get_context
+    from beamsl.renderer.opencl import get_context
     device = get_context().devices[0].name.strip()
     text = _replace(text, "device", f"Measured on: {device} (float32 kernel), NumPy float64 "
                                     "interpreter.\n")

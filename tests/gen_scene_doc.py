@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from beamsl.scene_schema import key_table  # noqa: E402
+from beamsl.io.scene_schema import key_table  # noqa: E402
 
 DOC = ROOT / "docs" / "scene-file.md"
 _BLOCK = re.compile(r"(<!-- keys:begin[^>]*-->\n)(.*?)(<!-- keys:end -->)", re.S)

@@ -9,7 +9,7 @@ float64 interpreter. ``measure`` returns three errors, each ``max |A - B| / max(
 - kernel vs the exact answer (reported);
 
 and, for the tube cases, ``sample_radiance`` (the float64 per-pair sample of
-``beamsl.geometry`` assembled into the physical product, with the eye transmittance averaged
+``beamsl.renderer.geometry`` assembled into the physical product, with the eye transmittance averaged
 over the clipped chord) against the exact answer (bounded by ``sample_tol``) and, with
 sigma_t = 0 in both, the geometry alone (bounded by ``GEOMETRY_TOL``).
 
@@ -42,9 +42,9 @@ import numpy as np
 
 import beamsl
 from beamsl import Beams, Camera, Medium, RenderOptions
-from beamsl.geometry import beam_samples
-from beamsl.kernel import ACC_BLOCK
-from beamsl.semantics import FLT_MIN
+from beamsl.compiler.opencl_kernel import ACC_BLOCK
+from beamsl.lang.semantics import FLT_MIN
+from beamsl.renderer.geometry import beam_samples
 from reference import camera_rays, camera_tmax, laser_identity, phase_value
 
 F32_UNIT = 2.0 ** -24  # float32 unit roundoff
@@ -433,7 +433,7 @@ def sinhc(x: np.ndarray) -> np.ndarray:
 
 def sample_radiance(scene: Scene, extinction: bool = True) -> np.ndarray:
     """The physical shader's (H, W, 3) image assembled from the float64 per-pair sample of
-    ``beamsl.geometry`` with the eye-side transmittance averaged over the clipped chord:
+    ``beamsl.renderer.geometry`` with the eye-side transmittance averaged over the clipped chord:
 
         sigma_s rho(theta) Phi k(u) inv_sin_theta exp(-sigma_t (v + z))
             * sinhc(sigma_t (1 - cos_theta) chord)
@@ -862,7 +862,7 @@ CASES: tuple[Case, ...] = (
          laser_sum)
     for kernel in ("box", "epanechnikov") for theta in LASER_ANGLES
 ) + tuple(
-    Case(f"math-{i}", "shader math", f"`{expr}`", "defined value (beamsl/semantics.py)",
+    Case(f"math-{i}", "shader math", f"`{expr}`", "defined value (beamsl/lang/semantics.py)",
          (lambda i=i: _edges_scene(i)), 2e-6, "defined value", _edge_exact(fn), 1e-12)
     for i, (expr, fn) in enumerate(EDGE_MATH)
 )
@@ -996,7 +996,7 @@ def _curves(key: str, vertex: int, value: Any) -> Beams:
     verts = np.array([[0, 0, -5], [1, 0, -5], [0, 1, -5], [1, 1, -5], [2, 1, -5]], dtype=float)
     radius = np.full(5, 0.3)
     {"curve_vertices": verts, "curve_radius": radius}[key][vertex] = value
-    return Beams(curves=beamsl.beams.CurvedBeams(verts, [0, 2, 5], radius))
+    return Beams(curves=beamsl.renderer.beams.CurvedBeams(verts, [0, 2, 5], radius))
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Run checked shaders on chosen samples, through the reference interpreter and through
 generated OpenCL, so the two can be compared value by value.
 
-The OpenCL side compiles the shader body with ``beamsl.codegen_cl.CodeGen`` (the same
+The OpenCL side compiles the shader body with ``beamsl.compiler.codegen.CodeGen`` (the same
 generator the renderer uses) and wraps it in a small evaluation kernel that reads every
 global from buffers instead of intersecting beams: each work-item shades ``BSL_LANES``
 consecutive samples, and samples come in groups of ``GROUP`` that share one beam, so
@@ -20,18 +20,18 @@ import pyopencl as cl
 
 from cl_util import cl_context, cl_queue
 import beamsl
-from beamsl import ast as A
-from beamsl.analysis import value_rates
-from beamsl.codegen_cl import CodeGen, read_runtime
-from beamsl.compiler import Shader
-from beamsl.interp import Interpreter
-from beamsl.kernel import RENDER_GLOBALS
-from beamsl.medium import Medium
-from beamsl.optimise import PASSES, Specialisation
-from beamsl.shader_kinds import SHADER_KINDS
-from beamsl.bind import BoundTexture, RenderOptions, resolve_params, scene_globals
-from beamsl.texture import TextureSet
-from beamsl.types import Type
+from beamsl.compiler.analysis import value_rates
+from beamsl.compiler.codegen import CodeGen, read_runtime
+from beamsl.compiler.opencl_kernel import RENDER_GLOBALS
+from beamsl.compiler.optimise import PASSES, Specialisation
+from beamsl.compiler.shader import Shader
+from beamsl.lang import ast as A
+from beamsl.lang.interp import Interpreter
+from beamsl.lang.shader_kinds import SHADER_KINDS
+from beamsl.lang.types import Type
+from beamsl.renderer.bind import BoundTexture, RenderOptions, resolve_params, scene_globals
+from beamsl.renderer.medium import Medium
+from beamsl.renderer.texture import TextureSet
 
 GROUP = 16  # samples per beam
 OUTPUTS = ("ft", "fb", "fe", "ff", "radiance")

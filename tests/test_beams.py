@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beamsl.beams import FORMAT, Beams, CurvedBeams, load_beams, save_beams
-from beamsl.diagnostics import BeamslError
+from beamsl.base.diagnostics import BeamslError
+from beamsl.renderer.beams import FORMAT, Beams, CurvedBeams, load_beams, save_beams
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "beam-file.md"
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from beamsl.beams import Beams, CurvedBeams
-from beamsl.binning import beam_wedges, bin_segments
-from beamsl.camera import Camera
-from beamsl.diagnostics import BeamslError
-from beamsl.geometry import beam_samples
+from beamsl.base.diagnostics import BeamslError
+from beamsl.renderer.beams import Beams, CurvedBeams
+from beamsl.renderer.binning import beam_wedges, bin_segments
+from beamsl.renderer.camera import Camera
+from beamsl.renderer.geometry import beam_samples
 from cl_util import build_kernel, run_kernel
 
 HIT_KERNEL = r"""
@@ -241,8 +241,8 @@ def test_grouped_steps_give_the_same_lists(monkeypatch: pytest.MonkeyPatch) -> N
     cam = Camera(position=(0, 0, 0), look_at=(0, 0, -1), fov=60, width=90, height=70)
     seg = scene(rng, cam).segments(cam.position)
     whole = bin_segments(seg, cam, tile=8)
-    monkeypatch.setattr("beamsl.binning._MAX_ROWS", 7)
-    monkeypatch.setattr("beamsl.binning._CHUNK", 50)
+    monkeypatch.setattr("beamsl.renderer.binning._MAX_ROWS", 7)
+    monkeypatch.setattr("beamsl.renderer.binning._CHUNK", 50)
     steps = bin_segments(seg, cam, tile=8)
     assert whole.stats == steps.stats and whole.stats["pairs"] > 1000
     np.testing.assert_array_equal(whole.tile_offsets, steps.tile_offsets)

@@ -1,6 +1,6 @@
 """Every builtin overload and every operator, evaluated by the reference interpreter and
 compared with values worked out by hand (``math`` and the edge rules of
-``beamsl/semantics.py`` written down again here, not imported)."""
+``beamsl/lang/semantics.py`` written down again here, not imported)."""
 from __future__ import annotations
 
 import math
@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl import ast as A
-from beamsl.builtins import BUILTINS
-from beamsl.interp import Interpreter
-from beamsl.bind import BoundTexture
-from beamsl.texture import texture_from_array
-from beamsl.types import Type
+from beamsl.lang import ast as A
+from beamsl.lang.builtins import BUILTINS
+from beamsl.lang.interp import Interpreter
+from beamsl.lang.types import Type
+from beamsl.renderer.bind import BoundTexture
+from beamsl.renderer.texture import texture_from_array
 from shader_util import checked_expr, eval_expr, expr_shader
 
 LOG_FLT_MIN = -126 * math.log(2.0)  # log(FLT_MIN) = log(2^-126) = -87.336...

@@ -16,9 +16,9 @@ import pyopencl as cl
 import pytest
 
 import beamsl
-from beamsl.bind import opencl_source
-from beamsl.c_text import COMMENT_TEXT_LIMIT, c_comment_text
-from beamsl.texture import texture_from_array
+from beamsl.compiler.c_text import COMMENT_TEXT_LIMIT, c_comment_text
+from beamsl.renderer.bind import opencl_source
+from beamsl.renderer.texture import texture_from_array
 from cl_util import cl_context, cl_queue
 
 SAFE = re.compile(r"[A-Za-z0-9 ._\-+:,()=/<>\[\]@%]*")

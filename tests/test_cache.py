@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beamsl import pocl_cache
-from beamsl.paths import cache_dir, cache_subdir
+from beamsl.base.paths import cache_dir, cache_subdir
+from beamsl.renderer import pocl_cache
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -87,7 +87,7 @@ BUILD = r"""
 import os, sys, time
 import numpy as np
 import pyopencl as cl
-from beamsl.render_cl import build_program, get_context
+from beamsl.renderer.opencl import build_program, get_context
 ctx = get_context()
 print("ready", flush=True)
 while not os.path.exists(sys.argv[1]):

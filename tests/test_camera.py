@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from beamsl.camera import Camera
-from beamsl.diagnostics import BeamslError
+from beamsl.base.diagnostics import BeamslError
+from beamsl.renderer.camera import Camera
 from cl_util import build_kernel, run_kernel
 
 RAY_KERNEL = r"""

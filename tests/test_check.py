@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl import ast as A
-from beamsl.check import CHECK_CODES, MAX_CALL_DEPTH, MAX_TRIP_COUNT
-from beamsl.diagnostics import CompileError, Diagnostic
-from beamsl.interp import Interpreter
-from beamsl.types import Rate, Type
+from beamsl.base.diagnostics import CompileError, Diagnostic
+from beamsl.lang import ast as A
+from beamsl.lang.check import CHECK_CODES, MAX_CALL_DEPTH, MAX_TRIP_COUNT
+from beamsl.lang.interp import Interpreter
+from beamsl.lang.types import Rate, Type
 from shader_util import make_samples, run_interp
 
 
@@ -366,7 +366,7 @@ def test_deep_nesting_inside_call_chains_is_a_diagnostic() -> None:
     with pytest.raises(CompileError) as exc:
         sh.kernel(None)
     assert [d.code for d in exc.value.diagnostics] == ["E204"]
-    from beamsl.interp import InterpError
+    from beamsl.lang.interp import InterpError
     with pytest.raises(InterpError):
         Interpreter(sh.program).run({"u": np.zeros(1)}, 1)
 

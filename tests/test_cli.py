@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beamsl.bind import opencl_source
+from beamsl.base.images import read_image
 from beamsl.cli import main
-from beamsl.image_io import read_image
+from beamsl.renderer.bind import opencl_source
 
 ROOT = Path(__file__).resolve().parent.parent
 SPOT = ROOT / "examples" / "spot_fog"

@@ -19,14 +19,14 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl import ast as A
-from beamsl.builtins import BUILTINS, Overload
-from beamsl.bind import BoundTexture, RenderOptions, opencl_source
-from beamsl.analysis import value_rates
-from beamsl.optimise import hoist_per_beam
-from beamsl.printer import body_text
-from beamsl.texture import texture_from_array
-from beamsl.types import Type
+from beamsl.compiler.analysis import value_rates
+from beamsl.compiler.optimise import hoist_per_beam
+from beamsl.lang import ast as A
+from beamsl.lang.builtins import BUILTINS, Overload
+from beamsl.lang.printer import body_text
+from beamsl.lang.types import Type
+from beamsl.renderer.bind import BoundTexture, RenderOptions, opencl_source
+from beamsl.renderer.texture import texture_from_array
 from cl_util import run_map
 from shader_util import (GROUP, SLOTS, Samples, batch_samples, batch_source, batch_values,
                          compile_cached, eval_kernel, make_samples, rel_err, run_cl, run_interp,
@@ -157,9 +157,9 @@ def _batch_source(cases: list[Case]) -> str:
     return batch_source([c.expr for c in cases], PARAMS)
 
 
-def _worst_per_case(cases: list[Case], got: dict[str, np.ndarray],
-                    want: dict[str, np.ndarray]) -> tuple[float, list[str]]:
-    worst, bad = 0.0, []
+def _disagreements(cases: list[Case], got: dict[str, np.ndarray],
+                   want: dict[str, np.ndarray]) -> list[str]:
+    bad = []
     for i, case in enumerate(cases):
         g, w = batch_values(got, i), batch_values(want, i)
         if case.type in (I, B):
@@ -168,13 +168,9 @@ def _worst_per_case(cases: list[Case], got: dict[str, np.ndarray],
         else:
             err = rel_err(g, w)
             ok = err <= RTOL
-        worst = max(worst, err)
         if not ok:
             bad.append(f"{case.expr}: error {err:.3g}; got {g[0, :4]}, want {w[0, :4]}")
-    return worst, bad
-
-
-MEASURED: dict[str, float] = {}
+    return bad
 
 
 def _run_batch(name: str, cases: list[Case], level: tuple[int, bool, Any]) -> None:
@@ -188,9 +184,7 @@ def _run_batch(name: str, cases: list[Case], level: tuple[int, bool, Any]) -> No
         smp = batch_samples(len(chunk))
         want = run_interp(sh, smp, textures=TEXTURES)
         got = run_cl(sh, smp, lanes=lanes, specialise=spec, textures=TEXTURES, **kw)
-        worst, chunk_bad = _worst_per_case(chunk, got, want)
-        MEASURED[name] = max(MEASURED.get(name, 0.0), worst)
-        bad += chunk_bad
+        bad += _disagreements(chunk, got, want)
     assert not bad, f"{len(bad)} of {len(cases)} cases disagree:\n" + "\n".join(bad[:20])
 
 
@@ -400,7 +394,6 @@ def test_control_flow_matches_interpreter(name: str, level: tuple[int, bool, Any
     got = run_cl(sh, smp, lanes=lanes, specialise=spec, **({"passes": passes} if passes else {}))
     for out in SLOTS + ("contribution",):
         err = rel_err(got[out], want[out])
-        MEASURED["control_flow"] = max(MEASURED.get("control_flow", 0.0), err)
         assert err <= RTOL, (out, err)
     # the shaders really branch per sample: several distinct results in every beam
     assert len(np.unique(want["contribution"][:, :GROUP].round(9), axis=1)) > 2
@@ -493,7 +486,6 @@ def test_render_opencl_matches_interp(src: str) -> None:
             img = beamsl.render(sh, beams, cam, med,
                                 options=RenderOptions(lanes=lanes, specialise=spec)).image
             err = float(np.linalg.norm(img - ref) / np.linalg.norm(ref))
-            MEASURED["render_rel_l2"] = max(MEASURED.get("render_rel_l2", 0.0), err)
             assert err <= 1e-4, (lanes, spec, err)
 
 
@@ -635,5 +627,4 @@ def test_defined_edges_at_run_time() -> None:
         got = run_cl(sh, smp, lanes=lanes, specialise=False)
         for k, e in enumerate(order):
             err = rel_err(batch_values(got, k), batch_values(want, k))
-            MEASURED["edges"] = max(MEASURED.get("edges", 0.0), err)
             assert err <= RTOL, (lanes, e, batch_values(got, k)[0], batch_values(want, k)[0])

@@ -19,14 +19,14 @@ import numpy as np
 import pytest
 
 import beamsl
-import beamsl.image_io
-from beamsl.beams import load_beams
-from beamsl.diagnostics import BeamslError, CompileError, diagnostics_json
-from beamsl.image_io import read_image, write_image
-from beamsl.inputs import (MAX_BEAM_ARRAY_BYTES, MAX_BEAM_ARRAYS, MAX_SOURCE_BYTES,
+import beamsl.base.images
+from beamsl.renderer.beams import load_beams
+from beamsl.base.diagnostics import BeamslError, CompileError, diagnostics_json
+from beamsl.base.images import read_image, write_image
+from beamsl.base.inputs import (MAX_BEAM_ARRAY_BYTES, MAX_BEAM_ARRAYS, MAX_SOURCE_BYTES,
                            MAX_TOTAL_SOURCE_BYTES, UNCONFINED, FileAccess, read_limited)
-from beamsl.paths import STDLIB_DIR
-from beamsl.bind import resolve_textures
+from beamsl.base.paths import STDLIB_DIR
+from beamsl.renderer.bind import resolve_textures
 
 SECRET = "TOPSECRET-7f3a9c"
 MAIN = "shader s() { ft = 1; }\n"
@@ -207,7 +207,7 @@ def test_an_image_declaring_huge_pixels_is_refused_from_its_header(tmp_path, mon
     assert info.value.where == str(path) and peak < 64 << 20
     # beamsl's cap, for every format, from the header's size
     write_image(tmp_path / "d.exr", np.ones((4, 8, 3), np.float32), dtype="float")
-    monkeypatch.setattr(beamsl.image_io, "MAX_IMAGE_PIXEL_BYTES", 8 * 4 * 3 * 4 - 1)
+    monkeypatch.setattr(beamsl.base.images, "MAX_IMAGE_PIXEL_BYTES", 8 * 4 * 3 * 4 - 1)
     with pytest.raises(BeamslError, match=r"too large: 8 x 4, 3 channels take more than "
                                           r"383 bytes as float32"):
         read_image(tmp_path / "d.exr")
@@ -261,10 +261,10 @@ HANG_PRONE = """
 import json, os, sys
 from pathlib import Path
 import beamsl
-from beamsl.beams import load_beams
-from beamsl.diagnostics import BeamslError, CompileError
-from beamsl.texture import load_texture
-from beamsl.inputs import FileAccess
+from beamsl.base.diagnostics import BeamslError, CompileError
+from beamsl.base.inputs import FileAccess
+from beamsl.renderer.beams import load_beams
+from beamsl.renderer.texture import load_texture
 tmp = Path(sys.argv[1])
 fifo = tmp / "pipe.bsl"
 os.mkfifo(fifo)

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from beamsl.diagnostics import BeamslError
-from beamsl.generate import spot_light_beams
+from beamsl.base.diagnostics import BeamslError
+from beamsl.generation.spot import spot_light_beams
 
 AXIS = np.array([0.3, -1.0, 0.2]) / np.linalg.norm([0.3, -1.0, 0.2])
 POWER = np.array([6.0, 3.0, 1.5])

@@ -9,9 +9,9 @@ import re
 import numpy as np
 import pytest
 
-from beamsl.diagnostics import BeamslError
-from beamsl.geometry import CHORD_FUNCTIONS, beam_samples, chord_series, tube_chord_moments
-from beamsl.paths import RUNTIME_DIR
+from beamsl.base.diagnostics import BeamslError
+from beamsl.base.paths import RUNTIME_DIR
+from beamsl.renderer.geometry import CHORD_FUNCTIONS, beam_samples, chord_series, tube_chord_moments
 from cl_util import build_kernel, run_kernel
 from numerics_cases import tube_moments, tube_ray
 

@@ -8,9 +8,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from beamsl import image_io
-from beamsl.diagnostics import BeamslError
-from beamsl.image_io import read_depth, read_image, write_image
+from beamsl.base import images
+from beamsl.base.diagnostics import BeamslError
+from beamsl.base.images import read_depth, read_image, write_image
 
 
 def _pixels(h: int = 12, w: int = 17, scale: float = 10.0) -> np.ndarray:
@@ -172,7 +172,7 @@ def test_failed_writes_leave_existing_file_intact(tmp_path: Path,
 
     def broken_replace(src: object, dst: object) -> None:
         raise OSError("disk full (simulated)")
-    monkeypatch.setattr(image_io.os, "replace", broken_replace)
+    monkeypatch.setattr(images.os, "replace", broken_replace)
     with pytest.raises(BeamslError, match="disk full") as e:
         write_image(target, _pixels())
     assert e.value.where == str(target)
@@ -235,16 +235,16 @@ def test_refusals_name_the_cli_flag_and_the_python_argument(tmp_path: Path) -> N
 @pytest.mark.parametrize("name", ["strips.exr", "strips.png", "strips.tif"])
 def test_strip_by_strip_writes_match_a_whole_image_write(tmp_path: Path, name: str) -> None:
     # heights that are not a multiple of the strip height, and one shorter than a strip
-    for h in (image_io.WRITE_ROWS * 2 + 5, 3):
+    for h in (images.WRITE_ROWS * 2 + 5, 3):
         a = _pixels(h, 19, 0.4) + 0.5
         write_image(tmp_path / name, a, dtype="float")
         ref = tmp_path / f"ref{Path(name).suffix}"
-        spec = image_io._spec(19, h, 3, "float" if name.endswith(".exr") else "uint8", None,
+        spec = images._spec(19, h, 3, "float" if name.endswith(".exr") else "uint8", None,
                               str(ref))
         pixels = a
         if not name.endswith(".exr"):
-            pixels = image_io._encode_srgb(a, False, str(ref))
-            spec.attribute("oiio:ColorSpace", image_io.SRGB_SPACE)
+            pixels = images._encode_srgb(a, False, str(ref))
+            spec.attribute("oiio:ColorSpace", images.SRGB_SPACE)
         out = oiio.ImageOutput.create(str(ref))
         assert out.open(str(ref), spec) and out.write_image(pixels) and out.close()
         np.testing.assert_array_equal(read_image(tmp_path / name), read_image(ref))

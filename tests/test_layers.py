@@ -1,7 +1,8 @@
 """The import graph of beamsl, read from the source of every module (function-level imports
 included): it has no cycle, and it runs in layers, base -> lang (front end) -> compile ->
-render -> io/cli, with no module importing from a layer above its own.  LAYER_OF places
-every module; a module missing from it (a new one) fails until it is placed there."""
+render -> io/cli, with no module importing from a layer above its own.  A module's layer is
+its subpackage's (LAYER_OF_PACKAGE); only the CLI and the public package sit at the top
+level, so a module put anywhere else fails until it is placed."""
 from __future__ import annotations
 
 import ast
@@ -12,36 +13,30 @@ PACKAGE = Path(__file__).resolve().parent.parent / "beamsl"
 
 LAYERS = ("base", "lang", "compile", "render", "io")  # bottom to top
 
-# Module -> layer.  Keys are paths under beamsl/ without ".py", dotted: when modules move
-# into subpackages, "check" becomes "lang.check" and a package's own file "lang.__init__".
-LAYER_OF = {
-    # base: messages, reading user files, paths, atomic writes, image files (textures read
+LAYER_OF_PACKAGE = {
+    # messages, reading user files, paths, atomic writes, image files (textures read
     # images, so image files sit below the renderer)
-    "diagnostics": "base", "inputs": "base", "paths": "base", "atomic": "base",
-    "image_io": "base",
-    # lang: preprocess, lex, parse, the typed AST, checker, shader kinds, builtin and op
-    # tables, op semantics, folding, the reference interpreter and what it calls
-    "preprocess": "lang", "lex": "lang", "grammar": "lang", "parse": "lang",
-    "nesting_limit": "lang", "ast": "lang", "types": "lang", "printer": "lang",
-    "check": "lang", "shader_kinds": "lang", "builtins": "lang", "ops": "lang",
-    "semantics": "lang", "fold": "lang", "interp": "lang", "noise": "lang", "spline": "lang",
-    # compile: analyses, optimiser, OpenCL code generation and kernel template, the
-    # compile pipeline (beamsl.compile, Shader)
-    "analysis": "compile", "optimise": "compile", "codegen_cl": "compile",
-    "kernel": "compile", "c_text": "compile", "compiler": "compile",
-    # render: scene data, beam generation, binning and culling, binding a shader to a
-    # scene, the two backends, render(), NaN diagnosis
-    "beams": "render", "camera": "render", "medium": "render", "texture": "render",
-    "budget": "render", "generate": "render", "geometry": "render", "binning": "render",
-    "culling": "render", "pocl_cache": "render", "bind": "render", "progress": "render",
-    "render_cl": "render", "render_interp": "render", "render": "render",
-    "debugnan": "render",
-    # io/cli: scene files, the CLI, the public package
-    "scene_schema": "io", "scene": "io", "cli": "io", "__init__": "io",
+    "base": "base",
+    # preprocess, lex, parse, the typed AST, checker, shader kinds, builtin and op tables,
+    # op semantics, folding, the reference interpreter and what it calls
+    "lang": "lang",
+    # analyses, optimiser, OpenCL code generation and the kernel's source, beamsl.compile
+    "compiler": "compile",
+    # scene data, binning and culling, binding a shader to a scene, the two backends,
+    # render(), NaN diagnosis; making beams
+    "renderer": "render", "generation": "render",
+    # scene files
+    "io": "io",
 }
+TOP_LEVEL = {"cli", "__init__"}  # the CLI and the public package: layer io
 
-# Imports that break the rules today, each with what removes it; the tests fail once one
-# is gone, so that it is taken off this list.
+
+def layer_of(module: str) -> str | None:
+    """The layer of a module key ("lang.check"), or None where it has none."""
+    package, _, rest = module.partition(".")
+    if not rest:
+        return "io" if module in TOP_LEVEL else None
+    return LAYER_OF_PACKAGE.get(package)
 
 
 def module_key(path: Path, package: Path) -> str:
@@ -136,18 +131,20 @@ GRAPH = import_graph(PACKAGE)
 
 
 def test_every_module_has_a_layer() -> None:
-    unplaced = sorted(set(GRAPH) - set(LAYER_OF))
-    assert not unplaced, f"place these modules in LAYER_OF (tests/test_layers.py): {unplaced}"
-    gone = sorted(set(LAYER_OF) - set(GRAPH))
-    assert not gone, f"LAYER_OF names modules that no longer exist: {gone}"
-    assert set(LAYER_OF.values()) <= set(LAYERS)
+    unplaced = sorted(m for m in GRAPH if layer_of(m) is None)
+    assert not unplaced, (f"put these modules in a subpackage of LAYER_OF_PACKAGE "
+                          f"(tests/test_layers.py): {unplaced}")
+    packages = {m.split(".")[0] for m in GRAPH if "." in m}
+    assert packages == set(LAYER_OF_PACKAGE), "a subpackage without modules, or one unplaced"
+    assert set(LAYER_OF_PACKAGE.values()) <= set(LAYERS)
 
 
 def test_no_module_imports_from_a_layer_above_its_own() -> None:
     rank = {layer: i for i, layer in enumerate(LAYERS)}
-    up = sorted(f"{a} ({LAYER_OF[a]}) imports {b} ({LAYER_OF[b]})"
+    layer = {m: layer_of(m) for m in GRAPH}
+    up = sorted(f"{a} ({layer[a]}) imports {b} ({layer[b]})"
                 for a, deps in GRAPH.items() for b in deps
-                if a in LAYER_OF and b in LAYER_OF and rank[LAYER_OF[b]] > rank[LAYER_OF[a]])
+                if layer[a] and layer[b] and rank[layer[b]] > rank[layer[a]])
     assert not up, "\n".join(up)
 
 
@@ -156,11 +153,11 @@ def test_the_import_graph_has_no_cycle() -> None:
 
 
 def test_the_backends_never_import_each_other() -> None:
-    assert not reaches(GRAPH, "render_cl", "render_interp")
-    assert not reaches(GRAPH, "render_interp", "render_cl")
+    cl, interp = "renderer.opencl", "renderer.interpreted"
+    assert not reaches(GRAPH, cl, interp) and not reaches(GRAPH, interp, cl)
     # both sit on the binding stage; the compile pipeline knows neither
-    assert "bind" in GRAPH["render_cl"] and "bind" in GRAPH["render_interp"]
-    assert not reaches(GRAPH, "compiler", "bind")
+    assert "renderer.bind" in GRAPH[cl] and "renderer.bind" in GRAPH[interp]
+    assert not any(reaches(GRAPH, m, "renderer.bind") for m in GRAPH if m.startswith("compiler."))
 
 
 def test_the_graph_sees_every_form_of_import(tmp_path: Path) -> None:

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl import ast as A
-from beamsl.diagnostics import CompileError
+from beamsl.base.diagnostics import CompileError
+from beamsl.lang import ast as A
 
 INT_MIN, INT_MAX = -(2 ** 31), 2 ** 31 - 1
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl.diagnostics import BeamslError
+from beamsl.base.diagnostics import BeamslError
 
 C1 = np.array([0.8, 0.5, 0.3])
 C2 = np.array([0.4, 0.3, 0.25])

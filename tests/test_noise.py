@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from beamsl import noise as nz
+from beamsl.lang import noise as nz
 from cl_util import run_map, to_device
 
 M32 = 0xFFFFFFFF

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 import beamsl
 import numerics_cases as nc
 from beamsl import BeamslError, CompileError
-from beamsl.debugnan import explain_nan
+from beamsl.renderer.debugnan import explain_nan
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "numerics.md"
 
@@ -107,7 +107,7 @@ def test_inverse_sine_is_the_tube_chord_integral(angle: float) -> None:
 @pytest.mark.parametrize("rej", nc.REJECTIONS, ids=lambda r: r.name)
 def test_bad_input_is_rejected_before_any_kernel(rej: nc.Rejection,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    import beamsl.render_cl as rcl
+    import beamsl.renderer.opencl as rcl
 
     def no_kernel(*_a: object, **_k: object) -> None:
         raise AssertionError("a kernel was about to be built")

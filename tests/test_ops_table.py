@@ -15,15 +15,16 @@ import numpy as np
 import pytest
 
 import beamsl
-import beamsl.compiler
-from beamsl import ast as A
-from beamsl import builtins as bi
-from beamsl import codegen_cl, ops
-from beamsl import semantics as sem
-from beamsl.diagnostics import CompileError
-from beamsl.fold import fold
-from beamsl.paths import RUNTIME_DIR
-from beamsl.types import Type
+import beamsl.compiler.shader
+from beamsl.base.diagnostics import CompileError
+from beamsl.base.paths import RUNTIME_DIR
+from beamsl.compiler import codegen
+from beamsl.lang import ast as A
+from beamsl.lang import builtins as bi
+from beamsl.lang import ops
+from beamsl.lang import semantics as sem
+from beamsl.lang.fold import fold
+from beamsl.lang.types import Type
 from shader_util import (checked_expr, eval_kernel, make_samples, rel_err, run_cl, run_interp,
                          specialisation_for)
 
@@ -58,7 +59,7 @@ def test_every_operator_row_is_complete(op: ops.Op) -> None:
     assert len(params) == 1 + op.arity, "a type rule takes the symbol and each operand type"
     assert op.meaning.__module__ == sem.__name__, "the meaning lives in semantics"
     assert len(inspect.signature(op.meaning).parameters) == 1 + op.arity
-    assert callable(getattr(codegen_cl.CodeGen, op.codegen_method, None)), op.codegen_method
+    assert callable(getattr(codegen.CodeGen, op.codegen_method, None)), op.codegen_method
     for spelling in _spellings(op):
         if bi.is_runtime_function(spelling):
             assert _runtime_function(spelling), spelling
@@ -74,9 +75,9 @@ def test_every_operator_row_is_complete(op: ops.Op) -> None:
 
 @pytest.mark.parametrize("ov", ALL_OVERLOADS, ids=lambda o: o.signature())
 def test_every_builtin_row_is_complete(ov: bi.Overload) -> None:
-    assert callable(getattr(codegen_cl.CodeGen, "call_" + ov.lowering, None)), ov.lowering
+    assert callable(getattr(codegen.CodeGen, "call_" + ov.lowering, None)), ov.lowering
     assert callable(ov.impl)
-    assert ov.impl.__module__ in (sem.__name__, "beamsl.noise", "numpy", "beamsl.builtins"), \
+    assert ov.impl.__module__ in (sem.__name__, "beamsl.lang.noise", "numpy", "beamsl.lang.builtins"), \
         "the meaning is semantics' (or noise's, or NumPy's own)"
     assert ov.resource in (None, "texture", "spline basis")
     if ov.lowering in ("componentwise", "call"):
@@ -88,7 +89,7 @@ def test_every_builtin_row_is_complete(ov: bi.Overload) -> None:
 
 
 def test_luma_weights_have_one_definition() -> None:
-    for text in (inspect.getsource(codegen_cl), inspect.getsource(bi)):
+    for text in (inspect.getsource(codegen), inspect.getsource(bi)):
         assert "0.2126" not in text and "0.7152" not in text
     lum = fold(checked_expr(beamsl.compile(
         "shader t() { radiance = color(luminance(color(1, 2, 3))); }")))
@@ -97,7 +98,7 @@ def test_luma_weights_have_one_definition() -> None:
 
 def test_codegen_names_no_operator_or_builtin() -> None:
     """Secondary: the generator dispatches on rows, not on names or symbols."""
-    text = inspect.getsource(codegen_cl)
+    text = inspect.getsource(codegen)
     assert not re.search(r"\.name\s*(==|!=|in\b)", text)
     # an operator symbol compared; comparing with an assignment ("=", "+=") is no op
     assert not re.search(r"\bop\s*(==|!=)\s*\"(?![-+*/%]?=\")|\bop\s+in\s*\(", text)
@@ -130,7 +131,7 @@ def toy_rows(monkeypatch: pytest.MonkeyPatch) -> None:
         "toyhyp", Type.VECTOR, (Type.VECTOR, Type.FLOAT),
         np.hypot, "hypot", "componentwise",
         help="toy: componentwise hypotenuse")])
-    real_check = beamsl.compiler.check
+    real_check = beamsl.compiler.shader.check
 
     def check_with_token(program: A.Program, sink: Any) -> Any:
         for n in A.walk(program):
@@ -138,7 +139,7 @@ def toy_rows(monkeypatch: pytest.MonkeyPatch) -> None:
                 n.op = "<+>"
         return real_check(program, sink)
 
-    monkeypatch.setattr(beamsl.compiler, "check", check_with_token)
+    monkeypatch.setattr(beamsl.compiler.shader, "check", check_with_token)
 
 
 TOY_SHADER = """shader toy(float k = 2.0)
@@ -179,3 +180,37 @@ def test_toy_operator_rule_reports_through_the_checker(toy_rows: None) -> None:
         beamsl.compile("shader bad() { radiance = color(float(1 % 2)); }")
     assert "'<+>' takes two floats, not int and int" in str(err.value)
     assert "E105" in str(err.value)
+
+
+def _tree(e: A.Expr) -> Any:
+    if isinstance(e, A.Binary):
+        return (e.op, _tree(e.left), _tree(e.right))
+    if isinstance(e, A.Unary):
+        return (e.op, _tree(e.operand))
+    return e.id if isinstance(e, A.Name) else repr(e)
+
+
+def _parsed(expr: str) -> A.Expr:
+    from beamsl.base.diagnostics import DiagnosticSink
+    from beamsl.lang.parse import parse_source
+    sink = DiagnosticSink()
+    prog = parse_source(f"shader s() {{ x = {expr}; }}", "t.bsl", sink)
+    assert prog is not None and not sink.items, (expr, [d.message for d in sink.items])
+    return prog.shader.body.body[0].value
+
+
+def test_the_table_precedence_is_the_grammars() -> None:
+    # the printer parenthesises from Op.precedence; a table that disagrees with the grammar
+    # prints text that parses into another tree
+    from beamsl.lang.lex import PUNCT
+    from beamsl.lang.printer import expr_text
+    for sym in [*ops.BINARY, *ops.UNARY]:
+        assert sym in PUNCT, f"the lexer has no token for operator {sym!r}"
+    for o1 in ops.BINARY:
+        for o2 in ops.BINARY:
+            for text in (f"(a {o1} b) {o2} c", f"a {o1} (b {o2} c)", f"-a {o1} b {o2} !c"):
+                tree = _parsed(text)
+                printed = expr_text(tree)
+                assert _tree(_parsed(printed)) == _tree(tree), (text, printed)
+    assert expr_text(_parsed("(a - b) - c")) == "a - b - c"
+    assert expr_text(_parsed("a ^ (b ^ c)")) == "a ^ b ^ c"

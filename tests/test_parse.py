@@ -12,12 +12,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from beamsl import ast
-from beamsl.diagnostics import DiagnosticSink, SourceCache, format_diagnostic
-from beamsl.nesting_limit import MAX_NESTING
-from beamsl.parse import ERROR_CODES, parse_file, parse_source
-from beamsl.preprocess import decode_source
-from beamsl.types import Type
+from beamsl.base.diagnostics import DiagnosticSink, SourceCache, format_diagnostic
+from beamsl.lang import ast
+from beamsl.lang.nesting_limit import MAX_NESTING
+from beamsl.lang.parse import ERROR_CODES, parse_file, parse_source
+from beamsl.lang.preprocess import decode_source
+from beamsl.lang.types import Type
 
 NO_STDLIB = Path("/nonexistent-stdlib")
 
@@ -596,8 +596,8 @@ def test_deep_nesting_is_an_error_not_a_crash(src: str):
 
 def test_brackets_past_the_limit_stop_the_tokens() -> None:
     # like clang's bracket limit, fatal: recovering inside 200 000 open brackets took 15 s
-    from beamsl.lex import lex
-    from beamsl.preprocess import preprocess
+    from beamsl.lang.lex import lex
+    from beamsl.lang.preprocess import preprocess
     n = 200_000
     src = "shader t() { vector p = 0.5" + "(" * n + ";" + ")" * n + "; }"
     sink = DiagnosticSink()

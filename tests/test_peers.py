@@ -164,7 +164,7 @@ def test_raymarch_lanes_agree() -> None:
 
 
 def test_numpy_on_many_spot_beams_approaches_the_reference() -> None:
-    from beamsl.generate import spot_light_beams
+    from beamsl.generation.spot import spot_light_beams
     cam, ref = _spot_scene(20, 16)
     beams = spot_light_beams(SPOT.position, SPOT.direction, SPOT.cone_angle, SPOT.power,
                              20000, 0.05, bounds=SPOT_BOUNDS, seed=2)
@@ -183,7 +183,7 @@ def test_numpy_in_float32_stays_close() -> None:
 
 def test_peers_take_beamsl_objects() -> None:
     import beamsl
-    from beamsl.generate import spot_light_beams
+    from beamsl.generation.spot import spot_light_beams
     pos, look = [0.5, 0.3, 4.0], [0.0, 0.2, 0.0]
     camera = beamsl.Camera(position=pos, look_at=look, fov=40.0, width=12, height=9)
     rays = CameraRays(np.asarray(pos), camera_rays(pos, look, fov=40.0, width=12, height=9),

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from beamsl import ast
-from beamsl.diagnostics import DiagnosticSink, SourceCache
-from beamsl.parse import ERROR_CODES, parse_file, parse_source
-from beamsl.preprocess import Preprocessed, preprocess
+from beamsl.base.diagnostics import DiagnosticSink, SourceCache
+from beamsl.lang import ast
+from beamsl.lang.parse import ERROR_CODES, parse_file, parse_source
+from beamsl.lang.preprocess import Preprocessed, preprocess
 
 
 def pp(text: str, **kw) -> tuple[Preprocessed, DiagnosticSink]:

@@ -12,7 +12,7 @@ import sys
 import termios
 from pathlib import Path
 
-from beamsl.progress import Progress
+from beamsl.renderer.progress import Progress
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -18,11 +18,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import beamsl
-from beamsl.diagnostics import CompileError, diagnostics_json
-from beamsl.fold import fold
-from beamsl.interp import InterpError, Interpreter
-from beamsl.printer import expr_text
-from beamsl.types import Type
+from beamsl.base.diagnostics import CompileError, diagnostics_json
+from beamsl.lang.fold import fold
+from beamsl.lang.interp import InterpError, Interpreter
+from beamsl.lang.printer import expr_text
+from beamsl.lang.types import Type
 from shader_util import (batch_samples, batch_source, batch_values, checked_expr,
                          eval_kernel, expr_shader, make_samples, rel_err, run_cl, run_interp,
                          scene_values, specialisation_for)

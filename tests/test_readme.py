@@ -28,8 +28,13 @@ def test_readme_starts_with_install_and_test_commands() -> None:
 
 def test_readme_architecture_names_every_module() -> None:
     table = (ROOT / "README.md").read_text().split("## Architecture", 1)[1].split("\n## ", 1)[0]
-    # `beamsl/x.py` and bare `y.py` name modules; `tests/z.py` does not
-    named = set(re.findall(r"beamsl/(\w+)\.py", table) + re.findall(r"(?<![/\w])(\w+)\.py", table))
-    modules = {p.stem for p in (ROOT / "beamsl").glob("*.py")} - {"__init__"}
+    package = ROOT / "beamsl"
+    folders = {p.name for p in package.iterdir() if (p / "__init__.py").is_file()}
+    # `lang/check.py` names a module of beamsl/lang/, a bare `cli.py` one at the top level;
+    # `tests/z.py` and `runtime/*.cl` name none
+    named = {f"{d}/{m}" for d, m in re.findall(r"(?<![/\w])(\w+)/(\w+)\.py", table) if d in folders}
+    named |= set(re.findall(r"(?<![/\w])(\w+)\.py", table))
+    modules = {str(p.relative_to(package).with_suffix("")) for p in package.rglob("*.py")
+               if p.name != "__init__.py"} | {"__init__"}
     assert modules <= named, f"README's architecture table misses {sorted(modules - named)}"
     assert named <= modules, f"README names modules that do not exist: {sorted(named - modules)}"

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl.beams import CurvedBeams
-from beamsl.bind import RenderOptions
+from beamsl.renderer.beams import CurvedBeams
+from beamsl.renderer.bind import RenderOptions
 from reference import camera_rays, spot_single_scatter
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,9 +52,8 @@ def test_physical_opencl_matches_interpreter(phase: str, g: float, kernel: str) 
     a = beamsl.render(PHYSICAL, beams, CAMERA, med, options=opts).image
     b = beamsl.render(PHYSICAL, beams, CAMERA, med, options=opts, backend="interp").image
     assert np.all(np.isfinite(a))
-    err = rel_l2(a, b)
-    # the box kernel steps at u = r, where float32 and float64 may disagree on a pixel
-    assert err <= (1e-5 if kernel == "epanechnikov" else 1e-3), err
+    # the box kernel agrees as well as the smooth one (2.2e-6 against 3.3e-6 here)
+    assert rel_l2(a, b) <= 1e-5, rel_l2(a, b)
 
 
 def test_lanes_and_optimisation_levels_agree() -> None:
@@ -100,7 +99,7 @@ BOUNDS = (np.array([-4.0, -1.0, -4.0]), np.array([4.0, 4.0, 4.0]))
 
 def spot_error(count: int, radius: float, medium: beamsl.Medium, cam: beamsl.Camera,
                ref: np.ndarray) -> float:
-    from beamsl.generate import spot_light_beams
+    from beamsl.generation.spot import spot_light_beams
     beams = spot_light_beams(SPOT["position"], SPOT["direction"], SPOT["cone"], SPOT["power"],
                              count, radius, sigma_t=medium.sigma_t, bounds=BOUNDS)
     img = beamsl.render(PHYSICAL, beams, cam, medium).image
@@ -124,7 +123,7 @@ def test_spot_light_converges_to_single_scattering_quadrature() -> None:
 
 
 def test_contribution_culling_stays_within_its_reported_bound() -> None:
-    from beamsl.generate import spot_light_beams
+    from beamsl.generation.spot import spot_light_beams
     med = beamsl.Medium(sigma_s=0.3, sigma_a=0.2)
     beams = spot_light_beams(SPOT["position"], SPOT["direction"], SPOT["cone"],
                              SPOT["power"] * 0.05, 3000, 0.05, sigma_t=med.sigma_t, bounds=BOUNDS)
@@ -167,7 +166,7 @@ def test_depth_image_ends_camera_rays() -> None:
 
 
 def test_string_parameters_are_bound_at_every_optimisation_level(tmp_path) -> None:
-    from beamsl.texture import texture_from_array
+    from beamsl.renderer.texture import texture_from_array
     sh = beamsl.compile('shader t(string map = "a" [[ interactive ]]) '
                         '{ fb = tex(map, v / length); }')
     textures = {"a": texture_from_array([0.2, 1.0]), "b": texture_from_array([1.0, 0.1])}

@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl import budget
-from beamsl.diagnostics import BeamslError, CompileError
-from beamsl.inputs import FileAccess
-from beamsl.bind import RenderOptions, resolve_params
-from beamsl.scene import load_scene, scene_from_dict, validate_scene
-from beamsl.scene_schema import SCENE_SCHEMA, schema_keys
+from beamsl.base.diagnostics import BeamslError, CompileError
+from beamsl.base.inputs import FileAccess
+from beamsl.io.scene import load_scene, scene_from_dict, validate_scene
+from beamsl.io.scene_schema import SCENE_SCHEMA, schema_keys
+from beamsl.renderer import budget
+from beamsl.renderer.bind import RenderOptions, resolve_params
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
@@ -417,7 +417,7 @@ def test_confined_scenes_name_only_files_inside(scene_dir: Path, tmp_path_factor
 
 
 def test_depth_images_follow_a_size_override(scene_dir: Path) -> None:
-    from beamsl.image_io import write_image
+    from beamsl.base.images import write_image
     write_image(scene_dir / "depth.exr", np.full((18, 32, 3), 5.0, np.float32), dtype="float")
     data = {**BASE, "camera": {**BASE["camera"], "depth": "depth.exr"}}
     path = _write(scene_dir, data)

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 import beamsl
-from beamsl import ast as A
-from beamsl.diagnostics import CompileError
-from beamsl.interp import Interpreter
-from beamsl.optimise import PASSES, Specialisation
-from beamsl.shader_kinds import SHADER_KINDS, GlobalVar, OutputVar, ShaderKind
-from beamsl.types import Rate, Type
+from beamsl.base.diagnostics import CompileError
+from beamsl.compiler.optimise import PASSES, Specialisation
+from beamsl.lang import ast as A
+from beamsl.lang.interp import Interpreter
+from beamsl.lang.shader_kinds import SHADER_KINDS, GlobalVar, OutputVar, ShaderKind
+from beamsl.lang.types import Rate, Type
 
 TOY = ShaderKind(
     "glowworm",

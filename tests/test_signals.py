@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from beamsl import atomic
-from beamsl.atomic import atomic_output, atomic_write_text, remove_stale_temps, temp_path
-from beamsl.diagnostics import BeamslError
-from beamsl.image_io import read_image, write_image
+from beamsl.base import atomic
+from beamsl.base.atomic import atomic_output, atomic_write_text, remove_stale_temps, temp_path
+from beamsl.base.diagnostics import BeamslError
+from beamsl.base.images import read_image, write_image
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PRELUDE = r"""
 import sys, time
 import OpenImageIO as oiio
-import beamsl.render_interp as ri
+import beamsl.renderer.interpreted as ri
 from beamsl import cli
 
 PAUSE = float(sys.argv.pop(1))
@@ -54,8 +54,8 @@ ri.render_interp = render_interp
 CLI = PRELUDE + "sys.exit(cli.main())\n"
 WRITE = PRELUDE + r"""
 import numpy as np
-from beamsl.atomic import install_signal_handlers
-from beamsl.image_io import write_image
+from beamsl.base.atomic import install_signal_handlers
+from beamsl.base.images import write_image
 install_signal_handlers()
 h, w = (int(x) for x in sys.argv[2:4])
 write_image(sys.argv[1], np.random.default_rng(0).random((h, w, 3), dtype=np.float32),

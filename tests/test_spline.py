@@ -6,9 +6,9 @@ import re
 import numpy as np
 import pytest
 
-from beamsl.diagnostics import BeamslError
-from beamsl.paths import RUNTIME_DIR
-from beamsl.spline import BASES, min_knots, spline
+from beamsl.base.diagnostics import BeamslError
+from beamsl.base.paths import RUNTIME_DIR
+from beamsl.lang.spline import BASES, min_knots, spline
 from cl_util import run_map, to_device
 
 KNOTS = [0.0, 1.0, 4.0, 2.0, 3.0, 10.0]  # 3 segments; t = 0, 1/3, 2/3, 1 at knots 1..4

@@ -9,9 +9,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from beamsl.diagnostics import BeamslError
-from beamsl.paths import RUNTIME_DIR
-from beamsl.texture import (WRAP_MODES, TextureSet, load_texture, texture_from_array,
+from beamsl.base.diagnostics import BeamslError
+from beamsl.base.paths import RUNTIME_DIR
+from beamsl.renderer.texture import (WRAP_MODES, TextureSet, load_texture, texture_from_array,
                             wrap_code)
 from cl_util import run_map, to_device
 

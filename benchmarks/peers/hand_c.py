@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from beamsl.binning import beam_wedges
+from beamsl.renderer.binning import beam_wedges
 
 from . import Medium, PeerResult, as_beam_arrays, as_camera_rays
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pyopencl as cl
 
-from beamsl.paths import RUNTIME_DIR
+from beamsl.base.paths import RUNTIME_DIR
 
 from . import Medium, PeerResult, SpotLight, as_camera_rays
 

@@ -1,0 +1,365 @@
+"""The OpenCL render kernel's source (``kernel_source``): runtime sources, the beam loop
+and the generated shader body, plus the description of its arguments that the host side
+binds.
+
+A beam's record (``BeamRecord``) is its geometry (``BEAM_ROWS``), then the shader's
+attributes, then the per-beam values the pre-pass computes; the kernel is put together
+from named template pieces around the shader body, which the kind's result closes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..lang import ast as A
+from ..lang.shader_kinds import ShaderKind
+from ..lang.types import Type
+from .analysis import value_rates
+from .c_text import c_comment_text
+from .codegen import CodeGen, GlobalC, KernelInterface, output_c_names, read_runtime
+from .optimise import hoist_per_beam
+
+# Per-beam values, one beam's together (each work-item whose block passes the wedge test
+# loads the rest, so a beam must cost few cache lines); the wedge test's four come first,
+# the float4 a tile's work-group fetches into local memory for all of its blocks.
+BEAM_ROWS = ("nx", "ny", "nz", "nsin", "sx", "sy", "sz", "dx", "dy", "dz", "len", "r", "pr",
+             "pg", "pb", "v0", "total", "bx", "by", "bz")
+ACC_BLOCK = 256  # beams summed per partial sum before it joins the pixel total
+# The render kernel's C spelling of the globals it computes: per lane (the sample's), or
+# per beam (its record's); camera-relative positions move back to world space.
+RENDER_GLOBALS: dict[str, GlobalC] = {
+    "u": (("s_u",), True), "v": (("g_v",), True), "z": (("s.z",), True),
+    "theta": (("s.theta",), True), "cos_theta": (("s.cos_theta",), True),
+    "sin_theta": (("s.sin_theta",), True), "inv_sin_theta": (("s.inv_sin_theta",), True),
+    "chord": (("s.chord",), True),
+    "P": (("(s.px + cam_x)", "(s.py + cam_y)", "(s.pz + cam_z)"), True),
+    "I": (("ax", "ay", "az"), True),
+    "beamID": (("b_id",), False), "power": (("b_pr", "b_pg", "b_pb"), False),
+    "radius": (("b_r",), False), "length": (("b_total",), False),
+    "beam_dir": (("b_dx", "b_dy", "b_dz"), False),
+    "beam_start": (("(b_bx + cam_x)", "(b_by + cam_y)", "(b_bz + cam_z)"), False),
+}
+# pixels a work-item shades, as (width, height) per lane count: square blocks let the
+# wedge test skip most of a thin beam's tile whatever its direction on screen
+BLOCKS = {1: (1, 1), 4: (2, 2), 8: (4, 2), 16: (4, 4)}
+
+
+@dataclass
+class KernelSource:
+    """A generated kernel and how to call it."""
+
+    source: str
+    body: str
+    iface: KernelInterface
+    lanes: int
+    tile: int
+    beam_stride: int = len(BEAM_ROWS)  # floats per beam in the beam buffer
+    attribute_rows: dict[str, list[int]] = field(default_factory=dict)
+    prepass: bool = False  # has a bsl_beam_prepass kernel to run before bsl_render
+
+    @property
+    def items_per_tile(self) -> int:
+        return self.tile * self.tile // self.lanes
+
+
+@dataclass
+class BeamRecord:
+    """One beam's floats in the beam buffer: ``BEAM_ROWS``, each attribute's components
+    (``attribute_rows``), then each hoisted per-beam value's components (``hoisted``: C
+    name, whether it is an int stored as its bits, row); ``stride`` pads to 16 bytes."""
+
+    attribute_rows: dict[str, list[int]]
+    hoisted: list[tuple[str, bool, int]]
+    stride: int
+
+    def attribute_loads(self) -> list[str]:
+        out = []
+        for name, rows in self.attribute_rows.items():
+            if len(rows) == 1:
+                out.append(f"const float a_{name} = {_row(rows[0])};")
+            else:
+                out += [f"const float a_{name}_{c} = {_row(r)};" for c, r in zip("xyz", rows)]
+        return out
+
+    def hoisted_loads(self) -> list[str]:
+        return [f"const int {nm} = as_int({_row(r)});" if is_int else
+                f"const float {nm} = {_row(r)};" for nm, is_int, r in self.hoisted]
+
+    def hoisted_stores(self) -> list[str]:
+        return [f"{_row(r)} = {'as_float(' + nm + ')' if is_int else nm};"
+                for nm, is_int, r in self.hoisted]
+
+
+def _row(r: int) -> str:
+    return f"beams[b * BSL_BEAM_STRIDE + {r}]"
+
+
+def beam_record(attributes: list[str], attr_types: dict[str, Type], pre: list[A.VarDecl],
+                gen: CodeGen) -> BeamRecord:
+    """The record for a kernel reading ``attributes`` and hoisting ``pre``."""
+    rows: dict[str, list[int]] = {}
+    next_row = len(BEAM_ROWS)
+    for name in attributes:
+        n = 3 if attr_types[name].is_triple else 1
+        rows[name] = list(range(next_row, next_row + n))
+        next_row += n
+    hoisted = []
+    for st in pre:
+        is_int = st.symbol.type in (Type.INT, Type.BOOL)
+        for nm in gen.local_names(st.symbol):
+            hoisted.append((nm, is_int, next_row))
+            next_row += 1
+    return BeamRecord(rows, hoisted, -(-next_row // 4) * 4)
+
+
+def kernel_source(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: int = 16,
+             tile: int = 32, all_pairs: bool = False, debug_nan: bool = False,
+             kernel_model: int = 1, hoist: bool = False) -> KernelSource:
+    """OpenCL C source for ``body`` (optimised, inlined) inside the beam loop; with
+    ``hoist``, its per-beam declarations (``optimise.hoist_per_beam``) run once per beam in
+    the ``bsl_beam_prepass`` kernel, which stores them in the beam records."""
+    if kind.runner != "render":
+        raise ValueError(f"a '{kind.name}' shader runs as '{kind.runner}', not in the render "
+                         "kernel")
+    if tile % lanes:
+        raise ValueError("tile size must be a multiple of the lane count")
+    rates = value_rates(body)
+    gen = CodeGen(body, shader, kind, rates, RENDER_GLOBALS)
+    pre, rest = hoist_per_beam(body, rates) if hoist else ([], body)
+    gen.indent = 1
+    gen.block(A.Block(list(pre), span=body.span))
+    pre_lines, gen.lines = gen.lines, []
+    gen.indent = 2
+    gen.block(rest)
+    body_src = "\n".join(gen.lines)
+    iface = gen.iface
+    iface.runtime_files = ["prelude.cl", "math.cl", "camera.cl", "beam_geometry.cl"] + sorted(
+        gen.runtime)
+    attr_types = {p.name: p.symbol.type for p in shader.params
+                  if p.is_attribute and p.symbol is not None}
+    record = beam_record(iface.attributes, attr_types, pre, gen)
+    src = _render_kernel(shader, kind, body_src, iface, record, lanes=lanes, tile=tile,
+                         all_pairs=all_pairs, debug_nan=debug_nan, kernel_model=kernel_model)
+    prepass = _prepass_kernel(record, _shader_params(iface), "\n".join(pre_lines)) if pre else ""
+    return KernelSource(src + prepass, body_src, iface, lanes, tile, record.stride,
+                        record.attribute_rows, prepass=bool(pre))
+
+
+def _indented(lines: list[str], level: int) -> str:
+    return "\n".join("    " * level + x for x in lines)
+
+
+def _beam_loads() -> list[str]:
+    return [f"const float b_{r} = {_row(i)};" for i, r in enumerate(BEAM_ROWS)]
+
+
+def _shader_params(iface: KernelInterface) -> str:
+    """The kernel parameters the shader adds: textures, then scalar arguments."""
+    tex_params = ""
+    if iface.textures:
+        tex_params = (",\n    __global const float* restrict texels, __constant int* tex_off,"
+                      " __constant int* tex_width, __constant int* tex_wrap")
+    return tex_params + "".join(f",\n    const {ct} {nm}" for ct, nm, _ in iface.scalar_args)
+
+
+def _prepass_kernel(record: BeamRecord, args: str, pre_body: str) -> str:
+    pre_loads = _indented(_beam_loads() + record.attribute_loads(), 1)
+    pre_stores = _indented(record.hoisted_stores(), 1)
+    return f"""
+/* Once per beam: the shader's per-beam values, stored after the beam's own. */
+__kernel void bsl_beam_prepass(
+    __global float* restrict beams, __global const int* restrict beam_ids, const int nbeams,
+    const float cam_x, const float cam_y, const float cam_z{args})
+{{
+    const int b = get_global_id(0);
+    if (b >= nbeams) return;
+    const int b_id = beam_ids[b];
+{pre_loads}
+{pre_body}
+{pre_stores}
+}}
+"""
+
+
+def _batch_loop_head(all_pairs: bool) -> str:
+    """The loop over a tile's beams (every beam with ``all_pairs``): the work-group (one
+    tile) fetches a batch of its beams' indices and wedges into local memory together,
+    then each work-item walks the batch: one pass over the tile's list per group, not one
+    per work-item."""
+    first_b = "k0 + lid" if all_pairs else "tile_items[k0 + lid]"
+    k_range = ("0, k_end = nbeams" if all_pairs else
+               "tile_offsets[tile], k_end = tile_offsets[tile + 1]")
+    return f"""__local int batch_b[BSL_BATCH];
+    __local float4 batch_w[BSL_BATCH];
+    const int lid = get_local_id(0);
+    const int k_begin = {k_range};
+    for (int k0 = k_begin; k0 < k_end; k0 += BSL_BATCH) {{
+    const int nb = min(BSL_BATCH, k_end - k0);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (lid < nb) {{
+        const int bl = {first_b};
+        batch_b[lid] = bl;
+        batch_w[lid] = vload4(0, beams + bl * BSL_BEAM_STRIDE);
+    }}
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (!active) continue;
+    for (int j = 0; j < nb; ++j) {{
+        const int b = batch_b[j];"""
+
+
+def _wedge_test(all_pairs: bool) -> str:
+    return "" if all_pairs else """\
+        /* rays farther than asin(nsin) from the plane through the eye and the beam's axis
+           miss its capsule (binning.beam_wedges): most of a thin beam's tile */
+        const float4 wv = batch_w[j];
+        if (!BSL_ANY(fabs(ax * wv.x + ay * wv.y + az * wv.z) <= wv.w)) continue;
+"""
+
+
+def _nan_check(debug_nan: bool) -> str:
+    """With ``debug_nan``: report the first pixel and beam whose result is NaN or Inf."""
+    if not debug_nan:
+        return ""
+    return """
+        const vint bad = (isnan(c_r) | isnan(c_g) | isnan(c_b) | isinf(c_r) | isinf(c_g) | isinf(c_b)) & s.hit;
+        if (BSL_ANY(bad)) {
+            float badf[BSL_LANES];
+            BSL_VSTORE(BSL_CONVERT_VFLOAT(bad), badf);
+            for (int l = 0; l < BSL_LANES; ++l) {
+                const int px = x0 + l % BSL_BLOCK_W, py = y0 + l / BSL_BLOCK_W;
+                if (badf[l] != 0.0f && px < width && py < height) {
+                    int pix = py * width + px;
+                    atomic_cmpxchg(&nan_report[0], -1, pix);
+                    if (nan_report[0] == pix) nan_report[1] = b;
+                }
+            }
+        }"""
+
+
+def _output_declarations(kind: ShaderKind) -> str:
+    """Every output of ``kind``, zero in every lane before the shader body runs."""
+    lines = []
+    for o in kind.outputs:
+        is_int = o.type in (Type.INT, Type.BOOL)
+        zero = "VI(0)" if is_int else "VF(0.0f)"
+        comps = ", ".join(f"{c} = {zero}" for c in output_c_names(o.name, o.type))
+        lines.append(f"{'vint' if is_int else 'vfloat'} {comps};")
+    return _indented(lines, 2)
+
+
+def _result(kind: ShaderKind, written: set[str]) -> list[str]:
+    """The C expressions of the result's red, green and blue: the product of the kind's
+    ``result_outputs``."""
+    names = kind.result_outputs(written)
+    if not names:
+        raise ValueError(f"a '{kind.name}' shader has no result for the render kernel")
+    types = {o.name: o.type for o in kind.outputs}
+    out = []
+    for i in range(3):
+        comps = [output_c_names(n, types[n])[i if types[n].is_triple else 0] for n in names]
+        out.append(comps[0] if len(comps) == 1 else "(" + " * ".join(comps) + ")")
+    return out
+
+
+def _render_kernel(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
+                   iface: KernelInterface, record: BeamRecord, *, lanes: int, tile: int,
+                   all_pairs: bool, debug_nan: bool, kernel_model: int) -> str:
+    """``bsl_render``: each work-item shades a block of pixels against its tile's beams,
+    the shader body between the beam's values and the kind's result."""
+    runtime = "\n".join(read_runtime(f) for f in iface.runtime_files[1:])
+    bw, bh = BLOCKS[lanes]
+    name = c_comment_text(shader.name)
+    stride, args = record.stride, _shader_params(iface)
+    loop_head, wedge = _batch_loop_head(all_pairs), _wedge_test(all_pairs)
+    loads = _indented(_beam_loads(), 2)
+    beam_values = _indented(record.attribute_loads() + record.hoisted_loads(), 2)
+    outputs = _output_declarations(kind)
+    contrib = _result(kind, shader.outputs_written)
+    nan_check = _nan_check(debug_nan)
+    nan_param = ",\n    __global int* nan_report" if debug_nan else ""
+    return f"""/* Generated by beamsl from shader '{name}' ({c_comment_text(shader.span.file)}). */
+#define BSL_LANES {lanes}
+#define BSL_TILE {tile}
+#define BSL_BLOCK_W {bw}
+#define BSL_BLOCK_H {bh}
+#define BSL_BEAM_STRIDE {stride}
+#define BSL_BATCH {tile * tile // lanes}
+{read_runtime("prelude.cl")}
+{runtime}
+
+__kernel void bsl_render(
+    __global float* restrict out, const int width, const int height, const int tiles_x,
+    const int tile_base,
+    __global const int* restrict tile_offsets, __global const int* restrict tile_items,
+    __global const float* restrict beams, __global const int* restrict beam_ids,
+    const int nbeams,
+    __global const float* restrict depth_tmax, const int has_depth,
+    const float cam_x, const float cam_y, const float cam_z,
+    const float fx, const float fy, const float fz, const float rx, const float ry,
+    const float rz, const float ux, const float uy, const float uz,
+    const float tan_half_fov, const float aspect{args}{nan_param})
+{{
+    const int chunks = BSL_TILE / BSL_BLOCK_W;
+    const int per_tile = BSL_TILE * BSL_TILE / BSL_LANES;
+    const int gid = get_global_id(0);
+    const int tile = tile_base + gid / per_tile;
+    const int wi = gid % per_tile;
+    const int x0 = (tile % tiles_x) * BSL_TILE + (wi % chunks) * BSL_BLOCK_W;
+    const int y0 = (tile / tiles_x) * BSL_TILE + (wi / chunks) * BSL_BLOCK_H;
+    /* work-items past the image's edge still fetch beams for their group */
+    const int active = y0 < height && x0 < width;
+    /* lane l shades pixel (x0 + l % BSL_BLOCK_W, y0 + l / BSL_BLOCK_W) */
+    const vfloat lane_y = floor(BSL_IOTA * (1.0f / BSL_BLOCK_W));
+    const vfloat pxv = VF((float)x0) + (BSL_IOTA - lane_y * BSL_BLOCK_W);
+    const vfloat pyv = VF((float)y0) + lane_y;
+    const BslDir ray = bsl_camera_ray(fx, fy, fz, rx, ry, rz, ux, uy, uz, tan_half_fov,
+                                      aspect, (float)width, (float)height, pxv, pyv);
+    const vfloat ax = ray.x, ay = ray.y, az = ray.z;
+    vfloat tmax = VF(INFINITY);
+    if (has_depth) {{
+        float tm[BSL_LANES];
+        for (int l = 0; l < BSL_LANES; ++l)
+            tm[l] = depth_tmax[min(y0 + l / BSL_BLOCK_W, height - 1) * width
+                               + min(x0 + l % BSL_BLOCK_W, width - 1)];
+        tmax = BSL_VLOAD(tm);
+    }}
+    vfloat tot_r = VF(0.0f), tot_g = VF(0.0f), tot_b = VF(0.0f);
+    vfloat acc_r = VF(0.0f), acc_g = VF(0.0f), acc_b = VF(0.0f);
+    int pending = 0;
+    {loop_head}
+{loads}
+{wedge}        const int b_id = beam_ids[b];
+        const BslSample s = bsl_beam_sample_k(ax, ay, az, tmax, b_sx, b_sy, b_sz, b_dx, b_dy,
+                                              b_dz, b_len, b_r, {kernel_model});
+        if (!BSL_ANY(s.hit)) continue;
+{beam_values}
+        const vfloat s_u = s.u;
+        const vfloat g_v = s.v + b_v0;
+{outputs}
+        /* ---- shader '{name}' ---- */
+{body_src}
+        /* ---- end of shader ---- */
+        const vfloat c_r = {contrib[0]};
+        const vfloat c_g = {contrib[1]};
+        const vfloat c_b = {contrib[2]};{nan_check}
+        acc_r += select(VF(0.0f), c_r, s.hit);
+        acc_g += select(VF(0.0f), c_g, s.hit);
+        acc_b += select(VF(0.0f), c_b, s.hit);
+        if (++pending == {ACC_BLOCK}) {{
+            tot_r += acc_r; tot_g += acc_g; tot_b += acc_b;
+            acc_r = VF(0.0f); acc_g = VF(0.0f); acc_b = VF(0.0f);
+            pending = 0;
+        }}
+    }}
+    }}
+    if (!active) return;
+    tot_r += acc_r; tot_g += acc_g; tot_b += acc_b;
+    float lr[BSL_LANES], lg[BSL_LANES], lb[BSL_LANES];
+    BSL_VSTORE(tot_r, lr); BSL_VSTORE(tot_g, lg); BSL_VSTORE(tot_b, lb);
+    for (int l = 0; l < BSL_LANES; ++l) {{
+        const int px = x0 + l % BSL_BLOCK_W, py = y0 + l / BSL_BLOCK_W;
+        if (px >= width || py >= height) continue;
+        const int o = (py * width + px) * 3;
+        out[o] = lr[l]; out[o + 1] = lg[l]; out[o + 2] = lb[l];
+    }}
+}}
+"""

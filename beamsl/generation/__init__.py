@@ -1,0 +1,1 @@
+"""Making beams: a spot light through a medium box."""

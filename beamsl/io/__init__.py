@@ -1,0 +1,1 @@
+"""Scene files: reading and validating them (one JSON Schema)."""

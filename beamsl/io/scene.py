@@ -1,0 +1,516 @@
+"""Scenes: everything one render needs, built in Python or loaded from a JSON scene file.
+Both ways give the same ``Scene`` object.
+
+A scene file is checked against one JSON Schema (``beamsl.io.scene_schema``, tabled in
+docs/scene-file.md) before anything is built, and memory is estimated before anything
+big is allocated: every refusal is a BeamslError whose ``where`` is the scene file and
+whose message begins with the key at fault (``camera.width: must be ...``)."""
+from __future__ import annotations
+
+import difflib
+import json
+import re
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Collection, Iterator, Mapping
+
+import numpy as np
+from jsonschema.exceptions import best_match
+
+from ..base.diagnostics import BeamslError
+from ..base.inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited, shown_path
+from ..compiler.shader import Shader, compile
+from ..renderer.beams import Beams, load_beams
+from ..renderer.bind import RenderOptions, RenderResult, resolve_params
+from ..renderer.budget import BYTES_PER_BEAM, BYTES_PER_PIXEL, check_allocation
+from ..renderer.camera import Camera, check_image_size
+from ..renderer.medium import Medium
+from ..renderer.render import render
+from ..renderer.texture import load_texture
+from .scene_schema import MAX_LIST, SCENE_SCHEMA, SPOT_GENERATOR, describe, validator
+
+MAX_NESTING = 32       # levels of objects and lists; the schema needs at most 4
+MAX_ENTRIES = MAX_LIST  # keys of one object, entries of one list
+MAX_VALUES = 20_000    # values in a whole scene (a scene has tens)
+_LONG_INT_DIGITS = 40  # longer integer literals are refused without being converted
+OVERRIDE_KEYS = ("shader", "defines", "params", "render", "size", "origin")
+_PROPS = SCENE_SCHEMA["properties"]
+_KEYS: dict[str, Collection[str]] = {
+    "camera": _PROPS["camera"]["properties"],
+    "medium": _PROPS["medium"]["properties"],
+    "medium.target": _PROPS["medium"]["properties"]["target"]["properties"],
+    "render": _PROPS["render"]["properties"],
+    "beams": SPOT_GENERATOR["properties"],
+}
+
+
+@dataclass
+class Scene:
+    """A shader, its parameter values, beams, camera, medium, textures and options.
+    ``access`` and ``base_dir`` say where texture files may be read and where names the
+    shader uses, but ``textures`` does not list, are found."""
+
+    shader: Shader
+    beams: Beams
+    camera: Camera
+    medium: Medium = field(default_factory=Medium)
+    params: dict[str, Any] = field(default_factory=dict)
+    textures: dict[str, Any] = field(default_factory=dict)
+    options: RenderOptions = field(default_factory=RenderOptions)
+    output: str | None = None
+    path: str | None = None
+    access: FileAccess = field(default=UNCONFINED, repr=False)
+    base_dir: str | None = None
+
+    def render(self, backend: str = "opencl", **overrides: Any) -> RenderResult:
+        """Render this scene; ``overrides`` replace RenderOptions fields."""
+        opts = self.options
+        if overrides:
+            opts = RenderOptions(**{**vars(self.options), **overrides})
+        if backend in BYTES_PER_PIXEL:  # the interpreter needs ~5x the kernel's memory
+            check_image_size(self.camera.width, self.camera.height, backend,
+                             self.camera.depth is not None, self.path,
+                             "camera.width x camera.height")
+        return render(self.shader, self.beams, self.camera, self.medium, self.params,
+                      self.textures, opts, backend, access=self.access,
+                      base_dir=self.base_dir)
+
+
+# -- reading and plain data ----------------------------------------------------------------
+
+class _LongInt:
+    """An integer literal too long to be a value anywhere in a scene: no JSON Schema type
+    matches it, so the schema refuses it with its key (converting it could take seconds)."""
+
+    def __init__(self, digits: str) -> None:
+        self.digits = len(digits.lstrip("-"))
+
+    def __repr__(self) -> str:
+        return f"a {self.digits}-digit number"
+
+
+class _Object(dict):
+    """A JSON object that remembers a key given twice (json keeps the last silently)."""
+
+    duplicate: str | None = None
+
+
+def _parse_int(text: str) -> int | _LongInt:
+    return _LongInt(text) if len(text) > _LONG_INT_DIGITS else int(text)
+
+
+def _object(pairs: list[tuple[str, Any]]) -> _Object:
+    obj = _Object()
+    for k, v in pairs:
+        if k in obj and obj.duplicate is None:
+            obj.duplicate = k
+        obj[k] = v
+    return obj
+
+
+def parse_scene_text(text: str, where: str) -> Any:
+    """Parsed JSON; syntax errors name ``where:line:col``.  NaN and Infinity literals and
+    over-long integers parse (so the schema can refuse them with their key)."""
+    try:
+        return json.loads(text, parse_int=_parse_int, object_pairs_hook=_object)
+    except json.JSONDecodeError as exc:
+        raise BeamslError(f"invalid JSON: {exc.msg}", f"{where}:{exc.lineno}:{exc.colno}") \
+            from None
+    except RecursionError:
+        line, col = _too_deep(text)
+        raise BeamslError(f"invalid JSON: nested more than {MAX_NESTING} levels deep",
+                          f"{where}:{line}:{col}") from None
+
+
+_TOKENS = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]')
+
+
+def _too_deep(text: str) -> tuple[int, int]:
+    """Line and column of the first bracket nested past MAX_NESTING (strings skipped)."""
+    depth = 0
+    for m in _TOKENS.finditer(text):
+        c = m.group()
+        if c in "[{":
+            depth += 1
+            if depth > MAX_NESTING:
+                start = m.start()
+                line = text.count("\n", 0, start) + 1
+                return line, start - (text.rfind("\n", 0, start) + 1) + 1
+        elif c in "]}":
+            depth -= 1
+    return 1, 1
+
+
+def _key(name: str) -> str:
+    """A key for a message: as is when it is a name, else JSON-quoted (and escaped when
+    it holds control or format characters, which could forge further output)."""
+    if name.isidentifier():
+        return name
+    text = json.dumps(name, ensure_ascii=not name.isprintable())
+    return text if len(text) <= 40 else text[:37] + '..."'
+
+
+def _join(path: str, name: str | int) -> str:
+    if isinstance(name, int):
+        return f"{path}[{name}]"
+    return f"{path}.{_key(name)}" if path else _key(name)
+
+
+def _json_data(value: Any, path: str, where: str) -> Any:
+    """``value`` as JSON-like data (tuples and arrays as lists, NumPy scalars as Python
+    ones), refusing keys given twice, nesting deeper than MAX_NESTING, objects and lists of
+    more than MAX_ENTRIES entries and more than MAX_VALUES values in all (which keep the
+    schema's checks to about a second)."""
+    left = [MAX_VALUES]
+
+    def plain(value: Any, path: str, depth: int) -> Any:
+        left[0] -= 1
+        if left[0] < 0:
+            raise BeamslError(f"{path or 'the scene'}: the scene holds more than "
+                              f"{MAX_VALUES} values", where)
+        if depth > MAX_NESTING:
+            raise BeamslError(f"{path}: nested more than {MAX_NESTING} levels deep", where)
+        n = value.size if isinstance(value, np.ndarray) else len(value) \
+            if isinstance(value, (Mapping, list, tuple)) else 0
+        if n > MAX_ENTRIES:
+            raise BeamslError(f"{path or 'the scene'}: {n} entries; the limit is "
+                              f"{MAX_ENTRIES}", where)
+        if isinstance(value, Mapping):
+            dup = getattr(value, "duplicate", None)
+            if dup is not None:
+                raise BeamslError(f"{_join(path, dup)}: given twice", where)
+            out: dict[str, Any] = {}
+            for k, v in value.items():
+                if not isinstance(k, str):
+                    raise BeamslError(f"{path or 'the scene'}: keys must be strings, got "
+                                      f"{k!r}", where)
+                out[k] = plain(v, _join(path, k), depth + 1)
+            return out
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        if isinstance(value, (list, tuple)):
+            return [plain(v, _join(path, i), depth + 1) for i, v in enumerate(value)]
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, int) and not isinstance(value, bool) and \
+                abs(value) >= 10 ** _LONG_INT_DIGITS:
+            return _LongInt(str(value))
+        return value
+
+    return plain(value, path, 0)
+
+
+# -- schema errors -------------------------------------------------------------------------
+
+def _shown(value: Any) -> str:
+    if isinstance(value, _LongInt):
+        return repr(value)
+    try:
+        text = json.dumps(value, allow_nan=True, default=repr)
+    except (TypeError, ValueError, RecursionError):
+        text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _path_text(parts: Any) -> str:
+    path = ""
+    for p in parts:
+        path = _join(path, p)
+    return path
+
+
+def _did_you_mean(word: Any, choices: Collection[Any]) -> str:
+    if not isinstance(word, str):
+        return ""
+    close = difflib.get_close_matches(word, [c for c in choices if isinstance(c, str)], n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _schema_message(err: Any) -> tuple[str, str]:
+    """(key path, message) for one jsonschema error."""
+    path = _path_text(err.absolute_path)
+    kind = err.validator
+    if "propertyNames" in err.relative_schema_path:
+        name = _join(path, str(err.instance))
+        return name, (f"{name}: not a valid name (letters, digits and _, not starting with "
+                      f"a digit)" if kind == "pattern" else f"{name}: not a valid name")
+    if kind == "additionalProperties":
+        known = list(err.schema.get("properties", {}))
+        extra = next(k for k in err.instance if k not in known)
+        full = _join(path, extra)
+        return full, f"unknown key '{full}'{_did_you_mean(extra, known)}"
+    if kind == "required":
+        missing = next(k for k in err.validator_value if k not in err.instance)
+        full = _join(path, missing)
+        return full, f"{full}: missing (a required key)"
+    if kind == "not":
+        return path, f"{path}: {err.schema.get('title', 'not allowed here')}"
+    hint = _did_you_mean(err.instance, err.validator_value) if kind == "enum" else ""
+    return path, f"{path}: must be {describe(err.schema)}, got {_shown(err.instance)}{hint}"
+
+
+def _from_override(path: str, overridden: Mapping[str, str]) -> str:
+    """`` (from --param)``-style words when ``path`` was set by an override."""
+    for o, label in overridden.items():
+        if path == o or path.startswith((o + ".", o + "[")):
+            return f" (from {label})"
+    return ""
+
+
+def validate_scene(data: Any, where: str = "<scene>") -> None:
+    """Check scene data (as parsed from JSON, or built in Python) against the schema
+    without building anything; a BeamslError names ``where`` and the key at fault."""
+    if not isinstance(data, Mapping):
+        raise BeamslError("a scene is one JSON object", where)
+    _validate(_json_data(data, "", where), where)
+
+
+def _validate(data: Any, where: str, overridden: Mapping[str, str] = {}) -> None:
+    """Check plain scene data against the schema; the most relevant error is raised."""
+    err = best_match(validator().iter_errors(data))
+    if err is not None:
+        path, message = _schema_message(err)
+        raise BeamslError(message + _from_override(path, overridden), where)
+
+
+@contextmanager
+def _at(section: str, where: str, overridden: Mapping[str, str] = {}) -> Iterator[None]:
+    """Give a component's BeamslError (Camera, Medium, the spot generator, RenderOptions)
+    the scene file as ``where`` and the key path at the start of its message: a message
+    that begins with one of the section's keys in quotes (``'look_at' must ...``) names
+    that key, any other names the section."""
+    try:
+        yield
+    except BeamslError as exc:
+        if exc.where not in (None, "camera", where):  # from a file the scene names
+            raise
+        msg = exc.message
+        keys = _KEYS.get(re.sub(r"\[\d+\]$", "", section), ())
+        m = re.match(r"'([A-Za-z_]\w*)((?:\[\d+\])*)':?\s*(.*)", msg, re.S)
+        path = section
+        if m and m[1] in keys:
+            path = f"{section}.{m[1]}{m[2]}"
+            msg = m[3]
+        raise BeamslError(f"{path}: {msg}{_from_override(path, overridden)}", where) from None
+
+
+# -- overrides -----------------------------------------------------------------------------
+
+def _apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any] | None,
+                     where: str) -> tuple[dict[str, Any], dict[str, str], Any]:
+    """``data`` with ``overrides`` merged in, the key paths they set (with the words that
+    say where each came from), and the shader given by an override (a path relative to the
+    working folder) or None.  ``overrides["origin"]`` names the source of an override, by
+    section (``"params": "--param"``) or key (``"render.lanes": "--lanes"``)."""
+    ov = dict(overrides or {})
+    unknown = sorted(set(ov) - set(OVERRIDE_KEYS))
+    if unknown:
+        raise BeamslError(f"unknown override '{unknown[0]}' (known: "
+                          f"{', '.join(OVERRIDE_KEYS)})", where)
+    origin = ov.get("origin") or {}
+    if not isinstance(origin, Mapping):
+        raise BeamslError("the 'origin' override must map sections to words", where)
+
+    def label(*names: str) -> str:
+        return str(next((origin[n] for n in names if n in origin), "the overrides"))
+
+    data = dict(data)
+    overridden: dict[str, str] = {}
+    for section in ("defines", "params", "render"):
+        values = ov.get(section) or {}
+        if not isinstance(values, Mapping):
+            raise BeamslError(f"the '{section}' override must be a mapping", where)
+        if values and isinstance(data.get(section, {}), Mapping):
+            data[section] = {**data.get(section, {}), **_json_data(values, section, where)}
+            overridden |= {_join(section, k): label(f"{section}.{k}", section)
+                           for k in values}
+    if ov.get("size") is not None:
+        size = _json_data(ov["size"], "size", where)
+        if not (isinstance(size, list) and len(size) == 2):
+            raise BeamslError(f"the 'size' override must be (width, height), got "
+                              f"{_shown(size)}", where)
+        if isinstance(data.get("camera"), Mapping):
+            data["camera"] = {**data["camera"], "width": size[0], "height": size[1]}
+            overridden |= {"camera.width": label("size"), "camera.height": label("size")}
+    shader = ov.get("shader") or None
+    if shader is not None:
+        if not isinstance(shader, (str, Path)):
+            raise BeamslError(f"the 'shader' override must be a path, got {_shown(shader)}",
+                              where)
+        data["shader"] = str(shader)
+        overridden["shader"] = label("shader")
+    return data, overridden, shader
+
+
+# -- building ------------------------------------------------------------------------------
+
+def _file(ref: str, key: str, base: Path, access: FileAccess, where: str,
+          folder: bool = False) -> Path:
+    """The path ``ref`` names (relative to ``base``), allowed by ``access`` and present."""
+    p = access.resolve(ref, base, key, where)
+    try:
+        ok = p.is_dir() if folder else p.exists()
+    except (OSError, ValueError):
+        ok = False
+    if not ok:
+        kind = "folder" if folder else "file"
+        rel = "" if Path(ref).is_absolute() else f" (relative to {shown_path(base)})"
+        raise BeamslError(f"{key}: {kind} {shown_path(ref)} not found{rel}", where)
+    return p
+
+
+def load_scene(path: str | Path, overrides: Mapping[str, Any] | None = None, *,
+               access: FileAccess = UNCONFINED) -> Scene:
+    """Read and validate a scene file (at most MAX_SCENE_BYTES).  Errors name the file,
+    line/column for JSON syntax, and the key at fault.  ``overrides`` (``shader``,
+    ``defines``, ``params``, ``render``, ``size``; ``origin`` words their source in
+    errors) replace the file's values; ``access`` says which files the scene may name
+    (beamsl.base.inputs)."""
+    p = Path(path)
+    where = str(p)
+    access.check(p, "scene file", where)
+    raw = read_limited(p, MAX_SCENE_BYTES, "scene file")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise BeamslError(f"the scene file is not UTF-8 text (byte {exc.start} is not)",
+                          where) from None
+    data = parse_scene_text(text, where)
+    if not isinstance(data, dict):
+        raise BeamslError("a scene file holds one JSON object", where)
+    return scene_from_dict(data, p.parent, where, overrides, access=access)
+
+
+def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<scene>",
+                    overrides: Mapping[str, Any] | None = None, *,
+                    access: FileAccess = UNCONFINED) -> Scene:
+    """Build a Scene from parsed scene-file data; relative paths resolve against ``base``
+    and every path the scene names must be allowed by ``access``."""
+    base = Path(base)
+    if not isinstance(data, Mapping):
+        raise BeamslError("a scene is one JSON object", where)
+    original = _json_data(data, "", where)
+    d, overridden, shader_override = _apply_overrides(original, overrides, where)
+    _validate(d, where, overridden)
+
+    if shader_override is not None:
+        shader_path = access.check(Path(shader_override), "shader", where)
+    else:
+        shader_path = _file(d["shader"], "shader", base, access, where)
+    inc = d.get("include", [])
+    include = [_file(i, _join("include", n) if isinstance(inc, list) else "include", base,
+                     access, where, folder=True)
+               for n, i in enumerate(inc if isinstance(inc, list) else [inc])]
+    defines = {k: str(v) for k, v in d.get("defines", {}).items()}
+    shader = compile(shader_path, defines=defines, include=include, access=access)
+    params = dict(d.get("params", {}))
+    try:
+        resolve_params(shader, params)
+    except BeamslError as exc:
+        msg = exc.message if exc.message.startswith("params.") else f"params: {exc.message}"
+        path = msg.split(":", 1)[0]
+        raise BeamslError(msg + _from_override(path, overridden), where) from None
+
+    camera = _camera(d["camera"], original.get("camera", {}), base, access, where, overridden)
+    medium, power_scale = _medium(d.get("medium", {}), where)
+    _check_beam_memory(d["beams"], where)
+    beams = _beams(d["beams"], "beams", base, access, where, medium)
+    if power_scale is not None:
+        beams.power = np.broadcast_to(power_scale, beams.power.shape).copy()
+    with _at("render", where, overridden):
+        options = RenderOptions(**d.get("render", {}))
+    textures: dict[str, Any] = {}
+    for name, entry in d.get("textures", {}).items():
+        key = _join("textures", name)
+        ref, file_key = (entry, key) if isinstance(entry, str) else \
+            (entry["file"], _join(key, "file"))
+        file = str(_file(ref, file_key, base, access, where))
+        try:  # read now, so a bad file is refused with its key before any render
+            load_texture(file, access=access)
+        except BeamslError as exc:
+            raise BeamslError(f"{file_key}: texture {shown_path(ref)}: {exc.message}",
+                              where) from None
+        textures[name] = file if isinstance(entry, str) else \
+            {"file": file, "wrap": entry.get("wrap", "periodic")}
+    output = d.get("output")
+    if output is not None:
+        # like -o: relative to the working folder, so rendering a scene from a library or a
+        # read-only share does not write beside it; a confined scene (someone else's)
+        # does not choose where anything is written
+        output = None if access.confined else str(Path.cwd() / output)
+    return Scene(shader, beams, camera, medium, params, textures, options, output, where,
+                 access=access, base_dir=str(base))
+
+
+def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
+            access: FileAccess, where: str, overridden: Mapping[str, str]) -> Camera:
+    kw = {k: cam[k] for k in ("position", "look_at", "up", "fov", "width", "height",
+                              "matrix") if k in cam}
+    size = (kw.get("width", Camera.width), kw.get("height", Camera.height))
+    suffix = _from_override("camera.width", overridden)
+    try:
+        check_image_size(*size, depth="depth" in cam, where=where,
+                         key="camera.width x camera.height")
+    except BeamslError as exc:
+        raise BeamslError(exc.message + suffix, where) from None
+    if "depth" in cam:
+        from ..base.images import read_depth
+        kw["depth"] = read_depth(_file(cam["depth"], "camera.depth", base, access, where))
+        if suffix:  # the depth image matches the file's size: resample it to the override
+            kw["width"] = original.get("width", Camera.width)
+            kw["height"] = original.get("height", Camera.height)
+    with _at("camera", where, overridden):
+        camera = Camera(**kw)
+        if (camera.width, camera.height) != size:
+            camera = camera.with_size(*size)
+    return camera
+
+
+def _medium(m: dict[str, Any], where: str) -> tuple[Medium, np.ndarray | None]:
+    phase = m.get("phase", "isotropic")
+    g = m.get("g", 0.0)
+    if "target" in m:
+        t = m["target"]
+        with _at("medium.target", where):
+            med, power = Medium.from_target_colors(t["c1"], t["c2"], t.get("power"),
+                                                   t.get("albedo"), t.get("z", 0.0), phase, g)
+        return med, (power if t.get("albedo") is not None else None)
+    with _at("medium", where):
+        return Medium(m.get("sigma_s", 0.1), m.get("sigma_a", 0.0), phase, g), None
+
+
+def _check_beam_memory(spec: Any, where: str) -> None:
+    """All generators' beams together must fit (each is checked alone as it runs too)."""
+    parts = spec if isinstance(spec, list) else [spec]
+    total = sum(int(s["count"]) for s in parts if isinstance(s, dict))
+    if len(parts) > 1:
+        check_allocation(total * BYTES_PER_BEAM, f"beams: {total} generated beams in all",
+                         where)
+
+
+def _beams(spec: Any, key: str, base: Path, access: FileAccess, where: str,
+           medium: Medium) -> Beams:
+    if isinstance(spec, list):
+        return Beams.concat([_beams(s, _join(key, i), base, access, where, medium)
+                             for i, s in enumerate(spec)])
+    if isinstance(spec, str):
+        file = _file(spec, key, base, access, where)
+        try:
+            return load_beams(file)
+        except BeamslError as exc:
+            raise BeamslError(f"{key}: beam file {shown_path(spec)}: {exc.message}",
+                              where) from None
+    from ..generation.spot import spot_light_beams
+    bounds = spec.get("bounds")
+    with _at(key, where):
+        return spot_light_beams(spec["position"], spec["direction"],
+                                np.radians(float(spec["cone_angle"])), spec["power"],
+                                int(spec["count"]), float(spec["radius"]),
+                                sigma_t=medium.sigma_t,
+                                bounds=(bounds[0], bounds[1]) if bounds else None,
+                                max_length=spec.get("max_length"),
+                                seed=int(spec.get("seed", 0)), where=where)
+
+
+__all__ = ["Scene", "load_scene", "scene_from_dict", "validate_scene"]

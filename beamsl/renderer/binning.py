@@ -1,0 +1,359 @@
+"""Screen-space binning of beam segments into pixel tiles (conservative, vectorised).
+
+Every (pixel, segment) pair that docs/geometry.md reports as a hit has its sample point
+inside the segment's capsule (radius r) at ray parameter t in [0, tmax], so a tile must list
+every segment whose capsule meets the tile's pixel-centre rays in front of the eye. Per
+segment, with the capsule slightly padded for float32 rounding:
+
+1. the capsule's extent in the XZ and YZ camera planes is a 2D capsule; the angles under
+   which the eye sees it (tangent lines to its end circles) give the range of slopes X/Z
+   (Y/Z) it covers in front of the eye, which clips at the camera plane exactly and culls
+   what lies wholly behind; slopes map to pixel columns (rows) and so to a tile box;
+2. box tiles are refined, one tile row at a time, by the plane through the eye and the
+   segment axis (an interval of tile columns per row, so the cost follows the rows a
+   segment spans and the pairs it keeps, not its box): a capsule point Q has |m.Q| <= r
+   and |Q| >= dmin (its distance from the eye), so a tile whose corner rays all lie at
+   |m.q|/|q| > r/dmin on one side of that plane cannot be hit;
+3. with per-pixel ray ends, a tile drops segments whose nearest point is beyond the
+   farthest ray end in the tile.
+
+A capsule that contains the eye, or nearly touches it, covers every tile.
+"""
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..base.diagnostics import BeamslError
+from .beams import Segments
+from .camera import Camera
+
+_CHUNK = 1 << 15          # segments per vectorised step (and per thread)
+_MAX_THREADS = 8          # chunks binned at once (threads past the cores only contend)
+_COUNTS = ("culled_behind", "culled_frustum", "culled_depth", "covers_all", "candidate_pairs",
+           "culled_refine", "culled_depth_pairs")
+_MAX_ROWS = 1 << 16       # (segment, tile row) pairs per step: small enough that malloc
+                          # reuses its buffers (fresh ones page-fault: 2x slower at 1e5)
+_REL_PAD = 1e-4           # radius padding, relative
+_POS_PAD = 2e-6           # radius padding per unit of distance from the eye (float32 rounding)
+_PIXEL_PAD = 1e-3         # pixel-coordinate padding
+
+
+@dataclass(eq=False)
+class Bins:
+    """Per-tile segment lists in CSR form: tile ``ty * tiles_x + tx`` holds
+    ``tile_items[tile_offsets[i]:tile_offsets[i+1]]`` (segment indices, ascending)."""
+
+    tile_offsets: np.ndarray
+    tile_items: np.ndarray
+    tiles_x: int
+    tiles_y: int
+    tile: int
+    width: int
+    height: int
+    stats: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def ntiles(self) -> int:
+        return self.tiles_x * self.tiles_y
+
+    def items(self, tx: int, ty: int) -> np.ndarray:
+        """Segment indices of tile (tx, ty)."""
+        i = ty * self.tiles_x + tx
+        return self.tile_items[self.tile_offsets[i]:self.tile_offsets[i + 1]]
+
+
+def beam_wedges(start: np.ndarray, direction: np.ndarray, length: np.ndarray,
+                radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment (start relative to the eye, unit direction, length, radius), the unit
+    normal n (N, 3) of the plane through the eye and its axis and a bound s (N,) such that
+    every unit ray a from the eye with |n.a| > s misses its capsule (float32 rounding
+    included); s = 2 where no plane separates (the eye on or near the axis, or inside)."""
+    w = np.asarray(start, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
+    length = np.asarray(length, dtype=np.float64).reshape(-1)
+    radius = np.asarray(radius, dtype=np.float64).reshape(-1)
+    m = np.cross(w, d)
+    m_len = np.linalg.norm(m, axis=1)
+    far = np.maximum(np.linalg.norm(w, axis=1), np.linalg.norm(w + d * length[:, None], axis=1))
+    rp = radius * (1 + _REL_PAD) + _POS_PAD * far
+    s = np.clip(-np.einsum("ij,ij->i", w, d), 0.0, length)
+    dmin = np.linalg.norm(w + d * s[:, None], axis=1) - rp
+    ok = (dmin > 0) & (m_len > 1e-9 * np.maximum(far, 1e-300))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(ok, rp / np.where(ok, dmin, 1.0) * (1 + 1e-4) + 1e-6, 2.0)
+        normal = m / np.where(m_len > 0, m_len, 1.0)[:, None]
+    return normal, np.minimum(bound, 2.0)
+
+
+def _slope_range(x0: np.ndarray, z0: np.ndarray, x1: np.ndarray, z1: np.ndarray,
+                 r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Range [lo, hi] of slopes x/z over the 2D capsule (x0,z0)-(x1,z1) radius r with z > 0,
+    and a mask of capsules that lie wholly behind (z <= 0)."""
+    ex, ez = x1 - x0, z1 - z0
+    e2 = ex * ex + ez * ez
+    s = np.clip(-(x0 * ex + z0 * ez) / np.where(e2 > 0, e2, 1.0), 0.0, 1.0)
+    full = np.hypot(x0 + s * ex, z0 + s * ez) <= r * (1 + 1e-9)
+    d0, d1 = np.hypot(x0, z0), np.hypot(x1, z1)
+    a0 = np.arcsin(np.minimum(r / np.where(d0 > 0, d0, 1.0), 1.0))
+    a1 = np.arcsin(np.minimum(r / np.where(d1 > 0, d1, 1.0), 1.0))
+    phi0 = np.arctan2(x0, z0)
+    delta = np.arctan2(z0 * x1 - x0 * z1, x0 * x1 + z0 * z1)
+    lo = phi0 + np.minimum(-a0, delta - a1)
+    hi = phi0 + np.maximum(a0, delta + a1)
+    turns = np.round(0.5 * (lo + hi) / (2 * math.pi)) * (2 * math.pi)
+    lo, hi = lo - turns, hi - turns
+    full |= hi - lo >= math.pi
+    half = 0.5 * math.pi
+    behind = ~full & ((hi <= -half) | (lo >= half))
+    slope_lo = np.where(full | (lo <= -half), -np.inf, np.tan(np.maximum(lo, -half)))
+    slope_hi = np.where(full | (hi >= half), np.inf, np.tan(np.minimum(hi, half)))
+    return slope_lo, slope_hi, behind
+
+
+def _pixel_span(lo: np.ndarray, hi: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Integer pixel index range [first, last] whose centres lie in [lo, hi] (pixel units)."""
+    first = np.ceil(np.clip(lo - _PIXEL_PAD, -1.0, n)).astype(np.int64)
+    last = np.floor(np.clip(hi + _PIXEL_PAD, -1.0, n)).astype(np.int64)
+    return np.maximum(first, 0), np.minimum(last, n - 1)
+
+
+def _tile_tmax(depth_tmax: np.ndarray, tile: int, tiles_x: int, tiles_y: int) -> np.ndarray:
+    h, w = depth_tmax.shape
+    padded = np.full((tiles_y * tile, tiles_x * tile), -np.inf)
+    padded[:h, :w] = depth_tmax
+    return padded.reshape(tiles_y, tile, tiles_x, tile).max(axis=(1, 3)).ravel()
+
+
+@dataclass
+class _Footprints:
+    c0: np.ndarray
+    c1: np.ndarray
+    r0: np.ndarray
+    r1: np.ndarray
+    live: np.ndarray
+    refine: np.ndarray
+    m: np.ndarray
+    ratio: np.ndarray
+    dmin: np.ndarray
+    behind: int
+    frustum: int
+    depth: int
+    everywhere: int
+
+
+def _footprints(p0: np.ndarray, p1: np.ndarray, radius: np.ndarray, cam: Camera, tile: int,
+                far: float) -> _Footprints:
+    """Per-segment tile boxes and refinement data; p0, p1 camera-space (X right, Y up, Z fwd)."""
+    rp = radius * (1 + _REL_PAD) + _POS_PAD * np.maximum(np.linalg.norm(p0, axis=1),
+                                                         np.linalg.norm(p1, axis=1))
+    e = p1 - p0
+    e2 = np.einsum("ij,ij->i", e, e)
+    s = np.clip(-np.einsum("ij,ij->i", p0, e) / np.where(e2 > 0, e2, 1.0), 0.0, 1.0)
+    dist = np.linalg.norm(p0 + s[:, None] * e, axis=1)
+    dmin = np.maximum(dist - rp, 0.0)
+    everywhere = dist <= rp * (1 + 1e-3)
+
+    x_lo, x_hi, behind_x = _slope_range(p0[:, 0], p0[:, 2], p1[:, 0], p1[:, 2], rp)
+    y_lo, y_hi, behind_y = _slope_range(p0[:, 1], p0[:, 2], p1[:, 1], p1[:, 2], rp)
+    behind = (behind_x | behind_y) & ~everywhere
+    k, w, h = cam.tan_half_fov, cam.width, cam.height
+    kx = k * cam.aspect
+    with np.errstate(invalid="ignore"):
+        px_lo, px_hi = (x_lo / kx + 1) * (w / 2) - 0.5, (x_hi / kx + 1) * (w / 2) - 0.5
+        py_lo, py_hi = (1 - y_hi / k) * (h / 2) - 0.5, (1 - y_lo / k) * (h / 2) - 0.5
+    col0, col1 = _pixel_span(px_lo, px_hi, w)
+    row0, row1 = _pixel_span(py_lo, py_hi, h)
+    col0, col1 = np.where(everywhere, 0, col0), np.where(everywhere, w - 1, col1)
+    row0, row1 = np.where(everywhere, 0, row0), np.where(everywhere, h - 1, row1)
+    outside = ~behind & ((col0 > col1) | (row0 > row1))
+    too_far = ~behind & ~outside & (dmin > far * (1 + 1e-5))
+    live = ~(behind | outside | too_far)
+
+    m = np.cross(p0, p1)
+    m_len = np.linalg.norm(m, axis=1)
+    scale = np.linalg.norm(p0, axis=1) * np.linalg.norm(p1, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(dmin > 0, rp / dmin, np.inf)
+    c0, c1, r0, r1 = col0 // tile, col1 // tile, row0 // tile, row1 // tile
+    refine = (live & ~everywhere & (m_len > 1e-9 * scale) & (ratio < 1.0)
+              & (c1 > c0) & (r1 > r0))
+    m = m / np.where(m_len > 0, m_len, 1.0)[:, None]
+    return _Footprints(c0, c1, r0, r1, live, refine, m, ratio, dmin, int(behind.sum()),
+                       int(outside.sum()), int(too_far.sum()), int((everywhere & live).sum()))
+
+
+def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.ndarray,
+               tx_b: np.ndarray, ty_a: np.ndarray,
+               ty_b: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per (segment, tile row) of the segments ``idx``: the tile-column span [cs, ce] whose
+    tiles meet the wedge |m.q| <= ratio |q| (step 2). Over a row's band of y the linear
+    m.q = mz + mx x + my y takes values in [mx x + a, mx x + b]; a tile is kept when that
+    range, over its columns, meets [-c, c], c bounded by the largest |q| in the row."""
+    starts = np.cumsum(nrows) - nrows
+    sid = np.repeat(idx, nrows)
+    row = np.repeat(fp.r0[idx] - starts, nrows) + np.arange(len(sid))
+    cs, ce = np.repeat(fp.c0[idx], nrows), np.repeat(fp.c1[idx], nrows)
+    refine = fp.refine[idx]
+    if not refine.any():
+        return sid, row, cs, ce
+    ri, rn = idx[refine], nrows[refine]
+    at = np.repeat(refine, nrows)
+    rr = row[at]
+    x2 = np.repeat(1.0 + np.maximum(tx_a[fp.c0[ri]] ** 2, tx_b[fp.c1[ri]] ** 2), rn)
+    y2 = np.maximum(ty_a ** 2, ty_b ** 2)[rr]
+    c = np.repeat(fp.ratio[ri] * (1 + 1e-9), rn) * np.sqrt(x2 + y2)
+    mx, my, mz = (np.repeat(fp.m[ri, i], rn) for i in range(3))
+    ya, yb = my * ty_a[rr], my * ty_b[rr]
+    lo_v = -c - mz - np.maximum(ya, yb)   # mx x in [lo_v, hi_v]
+    hi_v = c - mz - np.minimum(ya, yb)
+    flat = np.abs(mx) <= 1e-300
+    inv = 1.0 / np.where(flat, 1.0, mx)
+    x_lo = np.where(mx > 0, lo_v, hi_v) * inv
+    x_hi = np.where(mx > 0, hi_v, lo_v) * inv
+    x_lo -= 1e-7 * (1.0 + np.abs(x_lo))    # float64 rounding of the division
+    x_hi += 1e-7 * (1.0 + np.abs(x_hi))
+    if flat.any():
+        open_ = (lo_v <= 0.0) & (hi_v >= 0.0)
+        x_lo = np.where(flat, np.where(open_, -np.inf, np.inf), x_lo)
+        x_hi = np.where(flat, np.where(open_, np.inf, -np.inf), x_hi)
+    cs[at] = np.maximum(cs[at], np.searchsorted(tx_b, x_lo, side="left"))
+    ce[at] = np.minimum(ce[at], np.searchsorted(tx_a, x_hi, side="right") - 1)
+    return sid, row, cs, ce
+
+
+@dataclass
+class _Grid:
+    """The tiles of one binning: their count, and per tile column (row) the slopes X/Z
+    (Y/Z) of its first and last pixel-centre rays, padded outwards; with per-pixel ray
+    ends, each tile's farthest one and the farthest overall."""
+
+    tile: int
+    tiles_x: int
+    tiles_y: int
+    tx_a: np.ndarray
+    tx_b: np.ndarray
+    ty_a: np.ndarray
+    ty_b: np.ndarray
+    tile_far: np.ndarray | None
+    far: float
+
+
+def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None) -> _Grid:
+    w, h = camera.width, camera.height
+    tiles_x, tiles_y = -(-w // tile), -(-h // tile)
+    tile_far = None
+    far = math.inf
+    if depth_tmax is not None:
+        depth_tmax = np.asarray(depth_tmax, dtype=np.float64)
+        if depth_tmax.shape != (h, w):
+            raise BeamslError(f"'depth_tmax' must have shape ({h}, {w}), got {depth_tmax.shape}",
+                              "binning")
+        if np.any(np.isnan(depth_tmax)):
+            raise BeamslError("'depth_tmax' holds NaN", "binning")
+        tile_far = _tile_tmax(depth_tmax, tile, tiles_x, tiles_y) * (1 + 1e-5) + 1e-30
+        far = float(depth_tmax.max()) if depth_tmax.size else math.inf
+    kx = camera.tan_half_fov * camera.aspect
+    pad_x = _PIXEL_PAD * 2 * kx / w
+    pad_y = _PIXEL_PAD * 2 * camera.tan_half_fov / h
+    first = np.arange(tiles_x) * tile
+    last = np.minimum(first + tile, w) - 1
+    tx_a = (2 * (first + 0.5) / w - 1) * kx - pad_x
+    tx_b = (2 * (last + 0.5) / w - 1) * kx + pad_x
+    first = np.arange(tiles_y) * tile
+    last = np.minimum(first + tile, h) - 1
+    ty_a = (1 - 2 * (first + 0.5) / h) * camera.tan_half_fov + pad_y
+    ty_b = (1 - 2 * (last + 0.5) / h) * camera.tan_half_fov - pad_y
+    return _Grid(tile, tiles_x, tiles_y, tx_a, tx_b, ty_a, ty_b, tile_far, far)
+
+
+def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
+               ) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, int]]:
+    """Tile ids and segment indices of the (tile, segment) pairs of segments
+    [lo, lo + _CHUNK), in steps of about _MAX_ROWS (segment, tile row) pairs, and their
+    culling counts."""
+    hi = min(lo + _CHUNK, len(seg))
+    st = dict.fromkeys(_COUNTS, 0)
+    tiles_out: list[np.ndarray] = []
+    items_out: list[np.ndarray] = []
+    f, r, t = camera.basis()
+    basis = np.stack([r, t, f], axis=1)
+    shift = np.asarray(seg.camera_position, dtype=np.float64) - camera.position
+    start = seg.start[lo:hi].astype(np.float64) + shift
+    end = start + seg.direction[lo:hi].astype(np.float64) * seg.length[lo:hi, None]
+    fp = _footprints(start @ basis, end @ basis, seg.radius[lo:hi].astype(np.float64),
+                     camera, grid.tile, grid.far)
+    st["culled_behind"] += fp.behind
+    st["culled_frustum"] += fp.frustum
+    st["culled_depth"] += fp.depth
+    st["covers_all"] += fp.everywhere
+    live = np.flatnonzero(fp.live)
+    nrows = fp.r1[live] - fp.r0[live] + 1
+    st["candidate_pairs"] += int((nrows * (fp.c1[live] - fp.c0[live] + 1)).sum())
+    group = (np.cumsum(nrows) - nrows) // _MAX_ROWS
+    cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(live)]])
+    for g0, g1 in zip(cuts[:-1], cuts[1:]):
+        tile_id, sid = _tile_pairs(fp, live[g0:g1], nrows[g0:g1], grid, st)
+        tiles_out.append(tile_id)
+        items_out.append((sid + lo).astype(np.int32))
+    return tiles_out, items_out, st
+
+
+def _tile_pairs(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, grid: _Grid,
+                st: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The (tile id, segment) pairs of the segments ``idx`` (chunk-relative): their row
+    spans (step 2) expanded tile by tile, less tiles beyond the depth (step 3)."""
+    sid, row, cs, ce = _row_spans(fp, idx, nrows, grid.tx_a, grid.tx_b, grid.ty_a, grid.ty_b)
+    boxed = int((fp.c1[sid] - fp.c0[sid] + 1).sum())
+    cnt = np.maximum(ce - cs + 1, 0)
+    st["culled_refine"] += boxed - int(cnt.sum())
+    rep = np.repeat(np.arange(len(sid)), cnt)
+    col = cs[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    tile_id = row[rep] * grid.tiles_x + col
+    sid = sid[rep]
+    if grid.tile_far is not None:
+        deep = fp.dmin[sid] > grid.tile_far[tile_id]
+        st["culled_depth_pairs"] += int(deep.sum())
+        tile_id, sid = tile_id[~deep], sid[~deep]
+    return tile_id, sid
+
+
+def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
+                 depth_tmax: np.ndarray | None = None) -> Bins:
+    """Bin ``seg`` (positions relative to ``seg.camera_position``) for ``camera``.
+
+    ``depth_tmax``: optional (H, W) per-pixel ray ends (``camera.ray_tmax()``). Returns
+    ``Bins`` whose ``stats`` count segments culled behind the eye, outside the frustum and
+    beyond the depth, segments covering every tile, candidate and final (segment, tile) pairs.
+    """
+    if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or tile < 1:
+        raise BeamslError(f"'tile' must be a whole number >= 1, got {tile!r}", "binning")
+    grid = _grid(camera, int(tile), depth_tmax)
+    chunks = range(0, len(seg), _CHUNK)
+    workers = min(len(chunks), os.cpu_count() or 1, _MAX_THREADS)
+    if workers > 1:  # NumPy releases the GIL in its array loops
+        with ThreadPoolExecutor(workers) as pool:
+            done = list(pool.map(lambda lo: _bin_chunk(seg, lo, camera, grid), chunks))
+    else:
+        done = [_bin_chunk(seg, lo, camera, grid) for lo in chunks]
+    tiles_out = [t for d in done for t in d[0]]
+    items_out = [i for d in done for i in d[1]]
+    stats = {"segments": len(seg), **{k: sum(d[2][k] for d in done) for k in _COUNTS}}
+    tile_ids = np.concatenate(tiles_out) if tiles_out else np.zeros(0, np.int64)
+    items = np.concatenate(items_out) if items_out else np.zeros(0, np.int32)
+    if len(items) > np.iinfo(np.int32).max:
+        raise BeamslError(f"{len(items)} beam-tile pairs exceed the int32 limit; use larger "
+                          f"tiles or fewer beams", "binning")
+    ntiles = grid.tiles_x * grid.tiles_y
+    key = tile_ids.astype(np.uint16) if ntiles <= 1 << 16 else tile_ids
+    order = np.argsort(key, kind="stable")
+    offsets = np.zeros(ntiles + 1, np.int64)
+    np.cumsum(np.bincount(tile_ids, minlength=ntiles), out=offsets[1:])
+    stats["pairs"] = int(len(items))
+    return Bins(offsets.astype(np.int32), items[order], grid.tiles_x, grid.tiles_y, grid.tile,
+                camera.width, camera.height, stats)

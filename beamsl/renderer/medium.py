@@ -1,0 +1,118 @@
+"""The participating medium, and Section 5's deduction of sigma from target colours."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..base.diagnostics import BeamslError
+from ..lang.shader_kinds import PHASE_MODELS
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _rgb(value: object, name: str, where: str | None = None, positive: bool = False) -> np.ndarray:
+    try:
+        if np.asarray(value).dtype.kind in "bUSVMm":  # bools, strings, dates
+            raise TypeError
+        a = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise BeamslError(f"'{name}' must be a number or 3 numbers, got {_shown(value)}",
+                          where) from None
+    if a.size == 1:
+        a = np.repeat(a, 3)
+    if a.size != 3:
+        raise BeamslError(f"'{name}' must be a number or 3 numbers, got {a.size}", where)
+    if not np.all(np.isfinite(a)):
+        raise BeamslError(f"'{name}' is not finite ({a.tolist()})", where)
+    if np.any(np.abs(a) > np.finfo(np.float32).max):
+        raise BeamslError(f"'{name}' is outside the float32 range of the renderer "
+                          f"({a.tolist()})", where)
+    if np.any(a < 0) or (positive and np.any(a <= 0)):
+        raise BeamslError(f"'{name}' must be {'positive' if positive else '>= 0'}, got "
+                          f"{a.tolist()}", where)
+    return a
+
+
+def _scalar(value: object, name: str, lo: float, hi: float, closed: bool = False) -> float:
+    """A finite number in (lo, hi), or [lo, hi) with ``closed``."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+    try:
+        x = float(value) if ok else math.nan  # type: ignore[arg-type]
+    except OverflowError:
+        x = math.nan
+    if not (math.isfinite(x) and (lo <= x if closed else lo < x) and x < hi):
+        left = "[" if closed else "("
+        right = ")" if math.isfinite(hi) else ""
+        span = f"{left}{lo:g}, {hi:g}{right}" if math.isfinite(hi) else f">= {lo:g}"
+        raise BeamslError(f"{name} must be {'in ' + span if math.isfinite(hi) else span}, "
+                          f"got {_shown(value)}")
+    return x
+
+
+@dataclass
+class Medium:
+    """A homogeneous medium: RGB sigma_s and sigma_a, and a phase function
+    (``isotropic``, ``hg``/``henyey-greenstein`` with ``g``, ``schlick`` with ``g`` as k,
+    ``rayleigh``)."""
+
+    sigma_s: np.ndarray = field(default_factory=lambda: np.full(3, 0.1))
+    sigma_a: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    phase: str = "isotropic"
+    g: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.sigma_s = _rgb(self.sigma_s, "sigma_s")
+        self.sigma_a = _rgb(self.sigma_a, "sigma_a")
+        if not isinstance(self.phase, str) or self.phase not in PHASE_MODELS:
+            raise BeamslError(f"unknown phase function {_shown(self.phase)} (choose from "
+                              f"{', '.join(sorted(PHASE_MODELS))})")
+        self.g = _scalar(self.g, "phase asymmetry g", -1.0, 1.0)
+
+    @property
+    def sigma_t(self) -> np.ndarray:
+        return self.sigma_s + self.sigma_a
+
+    @property
+    def phase_model(self) -> int:
+        return PHASE_MODELS[self.phase]
+
+    @classmethod
+    def from_target_colors(cls, c1: object, c2: object, power: object | None = None,
+                           albedo: object | None = None, z: float = 0.0,
+                           phase: str = "isotropic", g: float = 0.0) -> tuple["Medium", np.ndarray]:
+        """Section 5: the medium (and beam power) that give colour ``c1`` at a beam's
+        start and ``c2`` one unit along it, seen perpendicularly from distance ``z``.
+
+        With ``power`` fixed (Eq. 6): sigma_t = -log(C2/C1), sigma_s = (C1/Phi)(C1/C2)^z.
+        With ``albedo`` instead (Eq. 7): sigma_s = -albedo log(C2/C1),
+        Phi = (C1/sigma_s)(C1/C2)^z.  Returns (medium, power).  Needs 0 < C2 < C1.
+        """
+        z = _scalar(z, "target distance z", 0.0, math.inf, closed=True)
+        c1a = _rgb(c1, "target color C1", positive=True)
+        c2a = _rgb(c2, "target color C2", positive=True)
+        if np.any(c2a >= c1a):
+            raise BeamslError("target colours need C2 < C1 in every channel for a physical "
+                              f"medium (C1={c1a.tolist()}, C2={c2a.tolist()})")
+        sigma_t = -np.log(c2a / c1a)
+        ratio = (c1a / c2a) ** z
+        if (power is None) == (albedo is None):
+            raise BeamslError("give exactly one of 'power' and 'albedo' with target colours")
+        if power is not None:
+            phi = _rgb(power, "power", positive=True)
+            sigma_s = c1a / phi * ratio
+            if np.any(sigma_s > sigma_t + 1e-12):
+                raise BeamslError("these target colours need sigma_s > sigma_t (albedo > 1): "
+                                  "raise the beam power or lower C1")
+        else:
+            alb = _rgb(albedo, "albedo", positive=True)
+            if np.any(alb > 1):
+                raise BeamslError(f"albedo must be in (0, 1], got {alb.tolist()}")
+            sigma_s = alb * sigma_t
+            phi = c1a / sigma_s * ratio
+        return cls(sigma_s, np.maximum(sigma_t - sigma_s, 0.0), phase, g), phi

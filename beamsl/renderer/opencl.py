@@ -1,0 +1,342 @@
+"""The OpenCL host side: device choice, program cache, buffers, launches."""
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..base.diagnostics import BeamslError
+from ..base.paths import cache_subdir
+from ..compiler.opencl_kernel import BEAM_ROWS, KernelSource
+from . import pocl_cache
+from .beams import Beams
+from .bind import Binding, RenderOptions, RenderResult
+from .binning import beam_wedges, bin_segments
+from .camera import Camera
+from .progress import Progress
+from .texture import TextureSet
+
+_CONTEXTS: dict[str, Any] = {}
+_PROGRAMS: dict[str, Any] = {}
+BUILD_OPTIONS: list[str] = []
+SLICE_S = 0.5  # seconds of rendering per kernel launch (the longest wait for Ctrl-C)
+
+
+_POCL_CACHE_SET_UP = False
+
+
+def _setup_pocl_cache() -> None:
+    """Before PoCL starts: point it at ``cache_dir()/pocl`` (unless $POCL_CACHE_DIR names a
+    cache of the user's own, left alone) and tidy that (beamsl.renderer.pocl_cache), once."""
+    global _POCL_CACHE_SET_UP
+    if _POCL_CACHE_SET_UP:
+        return
+    _POCL_CACHE_SET_UP = True
+    if "POCL_CACHE_DIR" in os.environ:
+        return
+    folder = cache_subdir("pocl")
+    if folder is not None:
+        os.environ["POCL_CACHE_DIR"] = str(folder)
+        pocl_cache.tidy(folder)
+        pocl_cache.remove_markers_at_exit(folder)
+
+
+def get_context(device: str | None = None) -> Any:
+    """An OpenCL context.  ``device`` (or $BEAMSL_DEVICE) is ``P`` or ``P:D`` (indices) or
+    a substring of the platform/device name; default: the first device found."""
+    _setup_pocl_cache()
+    import pyopencl as cl
+    spec = device if device is not None else os.environ.get("BEAMSL_DEVICE")
+    key = spec or ""
+    if key in _CONTEXTS:
+        return _CONTEXTS[key]
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error as exc:
+        raise BeamslError(f"no OpenCL platform available ({exc}); install pyopencl[pocl]") from None
+    devices = [(pi, di, p, d) for pi, p in enumerate(platforms)
+               for di, d in enumerate(p.get_devices())]
+    if not devices:
+        raise BeamslError("no OpenCL device found")
+    chosen = devices[0]
+    if spec:
+        parts = spec.split(":")
+        if all(x.isdigit() for x in parts) and len(parts) <= 2:
+            pi, di = int(parts[0]), int(parts[1]) if len(parts) == 2 else 0
+            match = [x for x in devices if x[0] == pi and x[1] == di]
+        else:
+            s = spec.lower()
+            match = [x for x in devices if s in x[2].name.lower() or s in x[3].name.lower()]
+        if not match:
+            listing = "; ".join(f"{pi}:{di} {p.name} / {d.name}" for pi, di, p, d in devices)
+            raise BeamslError(f"no OpenCL device matches '{spec}' (have: {listing})")
+        chosen = match[0]
+    ctx = cl.Context([chosen[3]])
+    _CONTEXTS[key] = ctx
+    return ctx
+
+
+def build_options(ctx: Any) -> list[str]:
+    """BUILD_OPTIONS, plus BSL_INLINE_BUILTINS on PoCL: its builtin library is not inlined,
+    so the runtime spells the hot builtins inline itself (runtime/prelude.cl), which needs
+    the device's native vector width."""
+    opts = list(BUILD_OPTIONS)
+    dev = ctx.devices[0]
+    if "Portable Computing Language" in dev.platform.name:
+        opts += ["-DBSL_INLINE_BUILTINS",
+                 f"-DBSL_NATIVE_FLOATS={int(dev.native_vector_width_float)}"]
+    return opts
+
+
+def build_program(ctx: Any, source: str) -> Any:
+    """Build (or fetch from the in-process cache) the program for ``source``."""
+    import pyopencl as cl
+    options = build_options(ctx)
+    key = hashlib.sha256((source + repr(options) + repr(ctx.devices[0].name)).encode()
+                         ).hexdigest()
+    prg = _PROGRAMS.get(key)
+    if prg is None:
+        try:
+            prg = cl.Program(ctx, source).build(options=options)
+        except cl.RuntimeError as exc:
+            raise BeamslError(f"OpenCL build failed (a beamsl bug; please report it):\n{exc}") \
+                from None
+        _PROGRAMS[key] = prg
+    return prg
+
+
+def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
+    """Float32 beam records of ``ks.beam_stride`` floats (kernel.BEAM_ROWS, then
+    attributes) and int32 ids."""
+    n = len(seg.radius)
+    buf = np.zeros((max(n, 1), ks.beam_stride), dtype=np.float32)
+    if n:
+        normal, sin_bound = beam_wedges(seg.start, seg.direction, seg.length, seg.radius)
+        cols = {"nx": normal[:, 0], "ny": normal[:, 1], "nz": normal[:, 2], "nsin": sin_bound,
+                "sx": seg.start[:, 0], "sy": seg.start[:, 1], "sz": seg.start[:, 2],
+                "dx": seg.direction[:, 0], "dy": seg.direction[:, 1],
+                "dz": seg.direction[:, 2], "len": seg.length, "r": seg.radius,
+                "pr": seg.power[:, 0], "pg": seg.power[:, 1], "pb": seg.power[:, 2],
+                "v0": seg.v0, "total": seg.total_length, "bx": seg.beam_start[:, 0],
+                "by": seg.beam_start[:, 1], "bz": seg.beam_start[:, 2]}
+        for i, name in enumerate(BEAM_ROWS):
+            buf[:n, i] = cols[name]
+        for name, rws in ks.attribute_rows.items():
+            vals = seg.attributes.get(name)
+            if vals is None:
+                vals = np.full(n, np.nan)
+            vals = np.asarray(vals, dtype=np.float32).reshape(n, -1)
+            for j, r in enumerate(rws):
+                buf[:n, r] = vals[:, min(j, vals.shape[1] - 1)]
+    ids = np.asarray(seg.beam_id, dtype=np.int32) if n else np.zeros(1, np.int32)
+    return buf, ids
+
+
+def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResult:
+    """Render ``beams`` seen by ``camera`` with the binding's kernel: build it, list each
+    tile's segments, run the per-beam pre-pass, then launch the tiles in timed slices."""
+    import pyopencl as cl
+
+    t0 = time.perf_counter()
+    options = binding.options
+    ks = binding.kernel()
+    ctx = get_context(options.device)
+    t_c = time.perf_counter()
+    prg = build_program(ctx, ks.source)
+    t_build = time.perf_counter() - t_c
+    kern = cl.Kernel(prg, "bsl_render")
+    _check_work_group(ctx, kern, ks, options)
+    queue = cl.CommandQueue(ctx)
+    seg, culled, cull_bound = _segments(binding, beams, camera)
+    W, H = camera.width, camera.height
+    tiles_x, tiles_y = -(-W // options.tile), -(-H // options.tile)
+    tmax = camera.ray_tmax()
+    has_depth = camera.depth is not None
+    t_b = time.perf_counter()
+    offsets, items, pairs = _tile_lists(seg, camera, options, tmax if has_depth else None)
+    t_bin = time.perf_counter() - t_b
+    beam_buf, ids = pack_beams(seg, ks)
+    mf = cl.mem_flags
+    out = np.zeros((H, W, 3), dtype=np.float32)
+    out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, out.nbytes)
+    f, r, u = camera.basis()
+    depth_buf = _upload(ctx, np.asarray(tmax, dtype=np.float32).reshape(-1) if has_depth
+                        else np.zeros(1, np.float32))
+    beams_dev = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=beam_buf)
+    ids_dev = _upload(ctx, ids)
+    cam_pos = [np.float32(x) for x in camera.position]
+    extra = _shader_args(ctx, ks, binding)
+    queue_prepass(prg, queue, ks, beams_dev, ids_dev, len(seg.radius), cam_pos, extra)
+    args: list[Any] = [out_buf, np.int32(W), np.int32(H), np.int32(tiles_x), np.int32(0),
+                       _upload(ctx, offsets), _upload(ctx, items), beams_dev, ids_dev,
+                       np.int32(len(seg.radius)), depth_buf, np.int32(has_depth), *cam_pos,
+                       *[np.float32(x) for x in f], *[np.float32(x) for x in r],
+                       *[np.float32(x) for x in u],
+                       np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(W / H),
+                       *extra]
+    nan_buf = None
+    if options.debug_nan:
+        nan_report = np.array([-1, -1], dtype=np.int32)
+        nan_buf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=nan_report)
+        args.append(nan_buf)
+    kern.set_args(*args)
+    t_r = time.perf_counter()
+    _launch_in_slices(ctx, queue, kern, offsets, ks.items_per_tile, options.progress)
+    cl.enqueue_copy(queue, out, out_buf)
+    queue.finish()
+    t_render = time.perf_counter() - t_r
+    stats: dict[str, Any] = {"backend": "opencl", "device": ctx.devices[0].name,
+                             "segments": len(seg.radius), "pairs": pairs,
+                             "tiles": tiles_x * tiles_y, "build_s": t_build, "bin_s": t_bin,
+                             "render_s": t_render, "total_s": time.perf_counter() - t0,
+                             "lanes": options.lanes, "culled": culled,
+                             "cull_error_bound": cull_bound}
+    if nan_buf is not None:
+        stats.update(_nan_report(queue, nan_buf, W))
+    return RenderResult(out, stats)
+
+
+def _check_work_group(ctx: Any, kern: Any, ks: KernelSource, options: RenderOptions) -> None:
+    """One tile is one work-group (the kernel shares each batch of the tile's beams across
+    the group, PoCL balances tiles over its threads, and one binary serves every launch
+    size): refuse a tile the device cannot run as one group."""
+    import pyopencl as cl
+    dev = ctx.devices[0]
+    limit = min(dev.max_work_group_size, kern.get_work_group_info(
+        cl.kernel_work_group_info.WORK_GROUP_SIZE, dev))
+    if ks.items_per_tile > limit:
+        raise BeamslError(f"a {options.tile}x{options.tile} tile at {options.lanes} lanes "
+                          f"needs work-groups of {ks.items_per_tile}; {dev.name} allows "
+                          f"{limit}: use a smaller tile or more lanes", "render")
+
+
+def _segments(binding: Binding, beams: Beams, camera: Camera) -> tuple[Any, int, float]:
+    """The camera-relative segments to render, with every declared attribute filled in,
+    less those culled within ``cull_tolerance``; how many were culled, and the error bound."""
+    seg = beams.segments(camera.position)
+    seg.attributes.update(binding.attributes(seg))
+    options = binding.options
+    if options.cull_tolerance > 0 and not binding.shader.decl.outputs_written:
+        from .culling import cull
+        keep, bound = cull(seg, binding.medium, options.kernel, options.cull_tolerance)
+        return _subset(seg, keep), len(seg.radius) - len(keep), bound
+    return seg, 0, 0.0
+
+
+def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
+                depth_tmax: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Per-tile segment lists (CSR offsets and items, int32) and the pair count; with
+    binning off, empty lists (the kernel then pairs every segment with every tile)."""
+    T = options.tile
+    ntiles = -(-camera.width // T) * -(-camera.height // T)
+    if options.binning:
+        bins = bin_segments(seg, camera, tile=T, depth_tmax=depth_tmax)
+        offsets = np.asarray(bins.tile_offsets, dtype=np.int32)
+        return offsets, np.asarray(bins.tile_items, dtype=np.int32), int(offsets[-1])
+    return (np.zeros(ntiles + 1, dtype=np.int32), np.zeros(1, dtype=np.int32),
+            len(seg.radius) * ntiles)
+
+
+def _upload(ctx: Any, a: np.ndarray) -> Any:
+    """A read-only device copy of ``a`` (one element when ``a`` is empty)."""
+    import pyopencl as cl
+    a = np.ascontiguousarray(a)
+    if a.size == 0:
+        a = np.zeros(1, dtype=a.dtype)
+    return cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
+
+
+def _shader_args(ctx: Any, ks: KernelSource, binding: Binding) -> list[Any]:
+    """The kernel arguments the shader itself needs, shared by the render kernel and the
+    pre-pass: its textures' texels and table, then its scalar (interactive) values."""
+    extra: list[Any] = []
+    if ks.iface.textures:
+        tset = TextureSet()
+        for name in ks.iface.textures:
+            bt = binding.textures[name]
+            tset.add(bt.texture, bt.wrap)
+        table = tset.table
+        extra += [_upload(ctx, tset.texels.astype(np.float32)), _upload(ctx, table[:, 0].copy()),
+                  _upload(ctx, table[:, 1].copy()), _upload(ctx, table[:, 2].copy())]
+    scene = binding.scene
+    for ct, name, key in ks.iface.scalar_args:
+        extra.append(_scalar(key, binding.values, scene, ct))
+    return extra
+
+
+def _launch_in_slices(ctx: Any, queue: Any, kern: Any, offsets: np.ndarray, per_tile: int,
+                      progress: bool) -> None:
+    """Run ``kern`` over every tile, one work-group of ``per_tile`` items per tile, in
+    slices of about SLICE_S seconds, so that the progress bar moves and a signal (Ctrl-C,
+    SIGTERM) is acted on promptly: Python runs its handlers only between launches.  A tile
+    costs its beam count plus one; the rate is measured as the render goes, not on the
+    first slice, which also builds the kernel for its work-group size."""
+    import pyopencl as cl
+    ntiles = len(offsets) - 1
+    cost = np.cumsum(np.diff(offsets).astype(np.float64) + 1.0)
+    min_tiles = 4 * max(1, int(ctx.devices[0].max_compute_units))
+    rate = 0.0
+    done = 0
+    with Progress(ntiles, progress) as bar:
+        while done < ntiles:
+            before = cost[done - 1] if done else 0.0
+            end = int(np.searchsorted(cost, before + rate * SLICE_S, side="right"))
+            end = min(ntiles, max(end, done + (min_tiles if rate else max(min_tiles, 64))))
+            kern.set_arg(4, np.int32(done))
+            t_s = time.perf_counter()
+            cl.enqueue_nd_range_kernel(queue, kern, ((end - done) * per_tile,), (per_tile,))
+            queue.finish()
+            if done:
+                rate = (cost[end - 1] - before) / max(time.perf_counter() - t_s, 1e-4)
+            done = end
+            bar.update(done)
+
+
+def _nan_report(queue: Any, nan_buf: Any, width: int) -> dict[str, Any]:
+    """The first non-finite pixel and its segment, as the debug_nan kernel recorded them."""
+    import pyopencl as cl
+    rep = np.empty(2, dtype=np.int32)
+    cl.enqueue_copy(queue, rep, nan_buf)
+    queue.finish()
+    if rep[0] < 0:
+        return {}
+    return {"nan_pixel": (int(rep[0] % width), int(rep[0] // width)),
+            "nan_segment": int(rep[1])}
+
+
+def queue_prepass(prg: Any, queue: Any, ks: KernelSource, beams_dev: Any, ids_dev: Any,
+                  nbeams: int, cam_pos: list[Any], extra: list[Any]) -> None:
+    """Enqueue ``bsl_beam_prepass`` (when the kernel has one) over every beam: it fills
+    the beam records' per-beam shader values before ``bsl_render`` reads them."""
+    import pyopencl as cl
+    if not ks.prepass or nbeams == 0:
+        return
+    kern = cl.Kernel(prg, "bsl_beam_prepass")
+    kern.set_args(beams_dev, ids_dev, np.int32(nbeams), *cam_pos, *extra)
+    cl.enqueue_nd_range_kernel(queue, kern, (-(-nbeams // 64) * 64,), None)
+
+
+def _subset(seg: Any, keep: np.ndarray) -> Any:
+    import dataclasses
+    fields = {f.name: getattr(seg, f.name) for f in dataclasses.fields(seg)}
+    for k, v in fields.items():
+        if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == len(seg.radius) \
+                and k != "camera_position":
+            fields[k] = v[keep]
+    fields["attributes"] = {k: v[keep] for k, v in seg.attributes.items()}
+    return type(seg)(**fields)
+
+
+def _scalar(key: str, values: Mapping[str, Any], scene: Mapping[str, Any], ct: str) -> Any:
+    kind, _, name = key.partition(":")
+    idx = None
+    if name.endswith("]"):
+        name, _, i = name[:-1].partition("[")
+        idx = int(i)
+    src = values if kind == "param" else scene
+    v = np.asarray(src[name], dtype=np.float64).reshape(-1)
+    x = v[idx if idx is not None else 0]
+    return np.int32(x) if ct == "int" else np.float32(x)
