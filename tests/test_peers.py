@@ -163,6 +163,18 @@ def test_raymarch_lanes_agree() -> None:
         assert _rel_l2(wide, one) < 1e-5
 
 
+def test_raymarch_at_hd_with_16_lanes() -> None:
+    # built without beamsl's options, PoCL's 16-wide builtins segfaulted on an 8-wide (AVX2)
+    # device once there were enough work-groups for several threads (the benchmark's HD row)
+    from benchmarks.peers.raymarch import render_raymarch
+    from benchmarks.scenes import SpotFog, camera
+    scene = SpotFog()
+    cam = camera(1280, 720)
+    wide = render_raymarch(cam, scene.light, scene.peer_medium, 4, lanes=16).image
+    one = render_raymarch(cam, scene.light, scene.peer_medium, 4, lanes=1).image
+    assert np.isfinite(wide).all() and wide.max() > 0 and _rel_l2(wide, one) < 1e-5
+
+
 def test_numpy_on_many_spot_beams_approaches_the_reference() -> None:
     from beamsl.generation.spot import spot_light_beams
     cam, ref = _spot_scene(20, 16)

@@ -13,6 +13,7 @@ import numpy as np
 import pyopencl as cl
 
 from beamsl.base.paths import RUNTIME_DIR
+from beamsl.renderer.opencl import build_options
 
 from . import Medium, PeerResult, SpotLight, as_camera_rays
 
@@ -42,7 +43,9 @@ def kernel(lanes: int) -> cl.Kernel:
         ctx, _ = _cl()
         src = (f"#define BSL_LANES {lanes}\n" + (RUNTIME_DIR / "prelude.cl").read_text()
                + "\n" + KERNEL_SOURCE.read_text())
-        _kernels[lanes] = cl.Kernel(cl.Program(ctx, src).build(), "raymarch_spot")
+        # beamsl's options: on PoCL its 16-wide builtins crash on 8-wide (AVX2) devices
+        program = cl.Program(ctx, src).build(options=build_options(ctx))
+        _kernels[lanes] = cl.Kernel(program, "raymarch_spot")
     return _kernels[lanes]
 
 
