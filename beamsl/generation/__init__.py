@@ -1,1 +1,3 @@
-"""Making beams: a spot light through a medium box."""
+"""Making beams: lights with Mitsuba 3's conventions and stratified emission, occluders
+(meshes through Embree, analytic shapes), photon tracing with multiple scattering, and the
+hard-edged spot generator."""

@@ -15,48 +15,12 @@ import numpy as np
 from ..base.diagnostics import BeamslError
 from ..renderer.beams import Beams
 from ..renderer.budget import BYTES_PER_BEAM, check_allocation
+from .values import check_bounds, is_real, positive, shown, vec3
 
 # SmallUPBP caps a beam where its transmittance falls to 1e-9.
 MIN_TRANSMITTANCE = 1e-9
 _GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
 MAX_COUNT = 2 ** 31 - 1  # beam ids and indices are int32 on the device
-
-
-def _is_real(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_))
-
-
-def _vec3(value: object, field: str, where: str) -> np.ndarray:
-    try:
-        if np.asarray(value).dtype.kind in "bUSVMm":  # bools, strings, dates
-            raise TypeError
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        raise BeamslError(f"'{field}' must be 3 numbers, got {_shown(value)}", where) from None
-    if arr.shape != (3,):
-        raise BeamslError(f"'{field}' must be 3 numbers, got shape {arr.shape}", where)
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise BeamslError(f"'{field}[{bad[0]}]' is not finite ({arr[bad[0]]})", where)
-    return arr
-
-
-def _shown(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _positive(value: object, field: str, where: str) -> float:
-    try:
-        if not _is_real(value):
-            raise TypeError
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        raise BeamslError(f"'{field}' must be a number, got {_shown(value)}", where) from None
-    if not math.isfinite(x) or x <= 0.0:
-        raise BeamslError(f"'{field}' must be finite and > 0, got {x}", where)
-    return x
 
 
 def orthonormal_frame(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -111,57 +75,49 @@ def spot_light_beams(position: Sequence[float], direction: Sequence[float],
     Deterministic for a given ``seed``.  Bad input raises BeamslError naming the field
     (``where`` says which light or file it came from).
     """
-    pos = _vec3(position, "position", where)
-    axis = _vec3(direction, "direction", where)
+    pos = vec3(position, "position", where)
+    axis = vec3(direction, "direction", where)
     norm = float(np.linalg.norm(axis))
     if norm == 0.0:
         raise BeamslError("'direction' must not be the zero vector", where)
     axis = axis / norm
     try:
-        if not _is_real(cone_angle):
+        if not is_real(cone_angle):
             raise TypeError
         angle = float(cone_angle)
     except (TypeError, ValueError, OverflowError):
-        raise BeamslError(f"'cone_angle' must be a number, got {_shown(cone_angle)}",
+        raise BeamslError(f"'cone_angle' must be a number, got {shown(cone_angle)}",
                           where) from None
     if not (0.0 < angle < math.pi):
         raise BeamslError(f"'cone_angle' must be in (0, pi) radians, got {angle}", where)
-    pw = _vec3(power, "power", where)
+    pw = vec3(power, "power", where)
     if float(pw.min()) < 0.0:
         raise BeamslError(f"'power' {pw.tolist()} has a negative channel", where)
     if isinstance(count, (bool, np.bool_)) or not isinstance(count, (int, np.integer)) \
             or not 1 <= count <= MAX_COUNT:
-        raise BeamslError(f"'count' must be an integer in 1..{MAX_COUNT}, got {_shown(count)}",
+        raise BeamslError(f"'count' must be an integer in 1..{MAX_COUNT}, got {shown(count)}",
                           where)
     count = int(count)
-    r = _positive(radius, "radius", where)
+    r = positive(radius, "radius", where)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, (bool, np.bool_)) \
             or seed < 0:
-        raise BeamslError(f"'seed' must be an integer >= 0, got {_shown(seed)}", where)
+        raise BeamslError(f"'seed' must be an integer >= 0, got {shown(seed)}", where)
     check_allocation(count * BYTES_PER_BEAM, f"'count': generating and rendering {count} beams", where)
 
-    st = None if sigma_t is None else _vec3(sigma_t, "sigma_t", where)
+    st = None if sigma_t is None else vec3(sigma_t, "sigma_t", where)
     if st is not None and float(st.min()) < 0.0:
         raise BeamslError(f"'sigma_t' {st.tolist()} has a negative channel", where)
     lengths: np.ndarray | None = None
     dirs = cone_directions(axis, angle, count, int(seed))
     if bounds is not None:
-        try:
-            lo_raw, hi_raw = bounds
-        except (TypeError, ValueError):
-            raise BeamslError("'bounds' must be (min, max), two points", where) from None
-        lo = _vec3(lo_raw, "bounds min", where)
-        hi = _vec3(hi_raw, "bounds max", where)
+        lo, hi = check_bounds(bounds, where)
         for k in range(3):
-            if not lo[k] < hi[k]:
-                raise BeamslError(f"'bounds' min[{k}] ({lo[k]}) must be < max[{k}] ({hi[k]})",
-                                  where)
             if not lo[k] <= pos[k] <= hi[k]:
                 raise BeamslError(f"'position[{k}]' must lie within 'bounds' [{lo[k]}, "
                                   f"{hi[k]}], got {pos[k]}", where)
         lengths = box_exit_distance(pos, dirs, lo, hi)
     if max_length is not None:
-        cap = _positive(max_length, "max_length", where)
+        cap = positive(max_length, "max_length", where)
         lengths = np.full(count, cap) if lengths is None else np.minimum(lengths, cap)
     if lengths is None:
         if st is None:

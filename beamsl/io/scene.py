@@ -21,6 +21,9 @@ from jsonschema.exceptions import best_match
 from ..base.diagnostics import BeamslError
 from ..base.inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited, shown_path
 from ..compiler.shader import Shader, compile
+from ..generation.lights import LIGHT_TYPES, Light, emit_photons
+from ..generation.occluders import Occluders, clip_beams
+from ..generation.photons import trace_photons
 from ..renderer.beams import Beams, load_beams
 from ..renderer.bind import RenderOptions, RenderResult, resolve_params
 from ..renderer.budget import BYTES_PER_BEAM, BYTES_PER_PIXEL, check_allocation
@@ -28,7 +31,8 @@ from ..renderer.camera import Camera, check_image_size
 from ..renderer.medium import Medium
 from ..renderer.render import render
 from ..renderer.texture import load_texture
-from .scene_schema import MAX_LIST, SCENE_SCHEMA, SPOT_GENERATOR, describe, validator
+from .scene_schema import (LIGHT, LIGHTS_GENERATOR, MAX_LIST, OCCLUDER, SCENE_SCHEMA,
+                           SPOT_GENERATOR, describe, validator)
 
 MAX_NESTING = 32       # levels of objects and lists; the schema needs at most 4
 MAX_ENTRIES = MAX_LIST  # keys of one object, entries of one list
@@ -41,7 +45,9 @@ _KEYS: dict[str, Collection[str]] = {
     "medium": _PROPS["medium"]["properties"],
     "medium.target": _PROPS["medium"]["properties"]["target"]["properties"],
     "render": _PROPS["render"]["properties"],
-    "beams": SPOT_GENERATOR["properties"],
+    "beams": {**SPOT_GENERATOR["properties"], **LIGHTS_GENERATOR["properties"]},
+    "lights": {k for b in LIGHT["allOf"] for k in b["then"]["properties"]},
+    "occluders": {k for b in OCCLUDER["allOf"] for k in b["then"]["properties"]},
 }
 
 
@@ -414,8 +420,11 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
 
     camera = _camera(d["camera"], original.get("camera", {}), base, access, where, overridden)
     medium, power_scale = _medium(d.get("medium", {}), where)
+    bounds = d.get("medium", {}).get("bounds")
+    world = _World(medium, bounds, _lights(d.get("lights", []), bounds, where),
+                   _occluders(d.get("occluders", []), base, access, where))
     _check_beam_memory(d["beams"], where)
-    beams = _beams(d["beams"], "beams", base, access, where, medium)
+    beams = _beams(d["beams"], "beams", base, access, where, world)
     if power_scale is not None:
         beams.power = np.broadcast_to(power_scale, beams.power.shape).copy()
     with _at("render", where, overridden):
@@ -489,10 +498,82 @@ def _check_beam_memory(spec: Any, where: str) -> None:
                          where)
 
 
+@dataclass
+class _World:
+    """What generators read besides their own keys: the medium, its box, the lights and
+    the occluders."""
+
+    medium: Medium
+    bounds: Any
+    lights: list[Light]
+    occluders: Occluders | None
+
+
+_LIGHT_KEYS = {"point": ("position", "intensity", "group"),
+               "spot": ("position", "direction", "intensity", "cutoff_angle", "beam_width",
+                        "group"),
+               "directional": ("direction", "irradiance", "group")}
+
+
+def _lights(specs: list[dict[str, Any]], bounds: Any, where: str) -> list[Light]:
+    out: list[Light] = []
+    for i, spec in enumerate(specs):
+        kind = spec["type"]
+        with _at(f"lights[{i}]", where):
+            if kind in _LIGHT_KEYS:
+                kw = {k: spec[k] for k in _LIGHT_KEYS[kind] if k in spec}
+                light: Light = LIGHT_TYPES[kind](**kw, where=where)
+            else:
+                cls = LIGHT_TYPES[kind]
+                common = {"radiance": spec.get("radiance", 1.0), "group": spec.get("group", "")}
+                if "to_world" in spec:
+                    light = cls(spec["to_world"], **common, where=where)
+                elif "origin" in spec and "target" in spec:
+                    size = ((spec.get("width", 2.0), spec.get("height", 2.0))
+                            if kind == "rectangle" else (spec.get("radius", 1.0),))
+                    light = cls.look_at(spec["origin"], spec["target"], spec.get("up", (0, 1, 0)),
+                                        *size, **common, where=where)
+                else:
+                    raise BeamslError(f"a {kind} light needs 'to_world', or 'origin' and "
+                                      "'target'")
+            if kind == "directional" and bounds is None:
+                raise BeamslError("a directional light lights the medium's box: give "
+                                  "medium.bounds")
+        out.append(light)
+    return out
+
+
+def _occluders(specs: list[dict[str, Any]], base: Path, access: FileAccess,
+               where: str) -> Occluders | None:
+    if not specs:
+        return None
+    occ = Occluders()
+    for i, spec in enumerate(specs):
+        key = _join("occluders", i)
+        kind, albedo = spec["type"], spec.get("albedo", 0.5)
+        if kind == "mesh":
+            file = _file(spec["file"], _join(key, "file"), base, access, where)
+            try:
+                occ.add_mesh(file, albedo=albedo, to_world=spec.get("to_world"),
+                             access=access, where=where)
+            except BeamslError as exc:
+                raise BeamslError(f"{_join(key, 'file')}: mesh {shown_path(spec['file'])}: "
+                                  f"{exc.message}", where) from None
+            continue
+        with _at(key, where):
+            if kind == "plane":
+                occ.add_plane(spec["point"], spec["normal"], albedo=albedo, where=where)
+            elif kind == "box":
+                occ.add_box(spec["min"], spec["max"], albedo=albedo, where=where)
+            else:
+                occ.add_sphere(spec["center"], spec["radius"], albedo=albedo, where=where)
+    return occ
+
+
 def _beams(spec: Any, key: str, base: Path, access: FileAccess, where: str,
-           medium: Medium) -> Beams:
+           world: _World) -> Beams:
     if isinstance(spec, list):
-        return Beams.concat([_beams(s, _join(key, i), base, access, where, medium)
+        return Beams.concat([_beams(s, _join(key, i), base, access, where, world)
                              for i, s in enumerate(spec)])
     if isinstance(spec, str):
         file = _file(spec, key, base, access, where)
@@ -501,16 +582,32 @@ def _beams(spec: Any, key: str, base: Path, access: FileAccess, where: str,
         except BeamslError as exc:
             raise BeamslError(f"{key}: beam file {shown_path(spec)}: {exc.message}",
                               where) from None
+    if spec["generator"] == "lights":
+        return _traced_beams(spec, key, where, world)
     from ..generation.spot import spot_light_beams
     bounds = spec.get("bounds")
     with _at(key, where):
-        return spot_light_beams(spec["position"], spec["direction"],
-                                np.radians(float(spec["cone_angle"])), spec["power"],
-                                int(spec["count"]), float(spec["radius"]),
-                                sigma_t=medium.sigma_t,
-                                bounds=(bounds[0], bounds[1]) if bounds else None,
-                                max_length=spec.get("max_length"),
-                                seed=int(spec.get("seed", 0)), where=where)
+        beams = spot_light_beams(spec["position"], spec["direction"],
+                                 np.radians(float(spec["cone_angle"])), spec["power"],
+                                 int(spec["count"]), float(spec["radius"]),
+                                 sigma_t=world.medium.sigma_t,
+                                 bounds=(bounds[0], bounds[1]) if bounds else None,
+                                 max_length=spec.get("max_length"),
+                                 seed=int(spec.get("seed", 0)), where=where)
+    return beams if world.occluders is None else clip_beams(beams, world.occluders)
+
+
+def _traced_beams(spec: dict[str, Any], key: str, where: str, world: _World) -> Beams:
+    if not world.lights:
+        raise BeamslError(f"{key}.generator: 'lights' emits from the scene's lights, and "
+                          "it has none (add a 'lights' list)", where)
+    with _at(key, where):
+        photons = emit_photons(world.lights, int(spec["count"]), seed=int(spec.get("seed", 0)),
+                               sampler=spec.get("sampler", "sobol"), bounds=world.bounds)
+        return trace_photons(photons, world.medium, bounds=world.bounds,
+                             occluders=world.occluders, max_depth=int(spec.get("max_depth", -1)),
+                             rr_depth=int(spec.get("rr_depth", 5)), radius=float(spec["radius"]),
+                             seed=int(spec.get("seed", 0)))
 
 
 __all__ = ["Scene", "load_scene", "scene_from_dict", "validate_scene"]

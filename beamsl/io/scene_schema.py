@@ -89,6 +89,105 @@ SPOT_GENERATOR: dict[str, Any] = {
         "seed": _integer(0, MAX_SEED, "seed of the randomised direction set", default=0),
     },
 }
+MATRIX = _list(_list(FINITE, 4), 4, title="a 4x4 list of numbers")
+ALBEDO = _rgb(_number(0.0, 1.0), "diffuse albedo, one number or RGB", default=0.5)
+GROUP = {"type": "string", "format": "text", "maxLength": MAX_TEXT, "default": "",
+         "description": "the light's group (for per-group layers)"}
+
+
+def _typed(kinds: dict[str, dict[str, Any]], what: str) -> dict[str, Any]:
+    """An object whose ``type`` picks one of ``kinds`` (Mitsuba's plugin names)."""
+    branches = []
+    for name, props in kinds.items():
+        required = ["type", *props.pop("required", [])]
+        branches.append({"if": {"properties": {"type": {"const": name}}, "required": ["type"]},
+                         "then": {"type": "object", "required": required,
+                                  "additionalProperties": False,
+                                  "properties": {"type": {"const": name}, **props}}})
+    return {"type": "object", "required": ["type"], "title": f"{what} object",
+            "properties": {"type": {"enum": list(kinds), "description": f"the {what}'s "
+                                    "type: " + ", ".join(f"`{k}`" for k in kinds)}},
+            "allOf": branches}
+
+
+SHAPE_FRAME = {
+    "to_world": {**MATRIX, "description": "4x4 object-to-world matrix (Mitsuba's "
+                 "`to_world`; the shape spans [-1, 1]^2 or the unit disk in z = 0, "
+                 "emitting towards +z)"},
+    "origin": {**VEC3, "description": "with `target` and `up`, instead of `to_world`: the "
+               "centre"},
+    "target": {**VEC3, "description": "a point the light faces"},
+    "up": {**VEC3, "default": [0, 1, 0], "description": "the up direction"},
+}
+LIGHT: dict[str, Any] = _typed({
+    "point": {"required": ["position"],
+              "position": {**VEC3, "description": "the light's position"},
+              "intensity": _rgb(NONNEG, "radiant intensity in W/sr", default=1.0),
+              "group": GROUP},
+    "spot": {"required": ["position", "direction"],
+             "position": {**VEC3, "description": "the light's position"},
+             "direction": {**VEC3, "description": "the cone's axis"},
+             "intensity": _rgb(NONNEG, "on-axis radiant intensity in W/sr", default=1.0),
+             "cutoff_angle": _number(0.0, 180.0, xlo=True, default=20.0, description="half "
+                                     "angle in degrees where the light ends"),
+             "beam_width": _number(0.0, 180.0, description="half angle in degrees of full "
+                                   "intensity (default 3/4 of `cutoff_angle`); the falloff "
+                                   "is linear in angle between the two"),
+             "group": GROUP},
+    "directional": {"required": ["direction"],
+                    "direction": {**VEC3, "description": "the direction light travels"},
+                    "irradiance": _rgb(NONNEG, "irradiance in W/m^2 on a plane facing the "
+                                       "light", default=1.0),
+                    "group": GROUP},
+    "rectangle": {**SHAPE_FRAME,
+                  "width": _number(0.0, xlo=True, default=2.0, description="with `origin`: "
+                                   "the width"),
+                  "height": _number(0.0, xlo=True, default=2.0, description="with "
+                                    "`origin`: the height"),
+                  "radiance": _rgb(NONNEG, "emitted radiance in W/(m^2 sr)", default=1.0),
+                  "group": GROUP},
+    "disk": {**SHAPE_FRAME,
+             "radius": _number(0.0, xlo=True, default=1.0, description="with `origin`: the "
+                               "radius"),
+             "radiance": _rgb(NONNEG, "emitted radiance in W/(m^2 sr)", default=1.0),
+             "group": GROUP},
+}, "light")
+OCCLUDER: dict[str, Any] = _typed({
+    "mesh": {"required": ["file"],
+             "file": _path("a triangle mesh: OBJ, PLY, glTF/GLB or STL (read by trimesh)"),
+             "to_world": {**MATRIX, "description": "4x4 object-to-world matrix"},
+             "albedo": ALBEDO},
+    "plane": {"required": ["point", "normal"],
+              "point": {**VEC3, "description": "a point on the plane"},
+              "normal": {**VEC3, "description": "its normal (two-sided)"},
+              "albedo": ALBEDO},
+    "box": {"required": ["min", "max"],
+            "min": {**VEC3, "description": "the box's low corner"},
+            "max": {**VEC3, "description": "the box's high corner"},
+            "albedo": ALBEDO},
+    "sphere": {"required": ["center", "radius"],
+               "center": {**VEC3, "description": "the centre"},
+               "radius": _number(0.0, xlo=True, description="the radius"),
+               "albedo": ALBEDO},
+}, "occluder")
+LIGHTS_GENERATOR: dict[str, Any] = {
+    "type": "object",
+    "required": ["generator", "count", "radius"],
+    "additionalProperties": False,
+    "properties": {
+        "generator": {"enum": ["lights"]},
+        "count": _integer(1, MAX_BEAMS, "photons emitted by the scene's `lights` (split by "
+                          "power); each path piece becomes a beam"),
+        "radius": _number(F32_TINY, description="radius of every beam"),
+        "max_depth": _integer(-1, 1 << 20, "longest path, as Mitsuba's: -1 unlimited, 2 "
+                              "single scattering only (beams straight from the lights)",
+                              default=-1),
+        "rr_depth": _integer(1, 1 << 20, "depth where Russian roulette starts", default=5),
+        "sampler": {"enum": ["sobol", "random"], "default": "sobol",
+                    "description": "emission samples: scrambled Sobol or plain random"},
+        "seed": _integer(0, MAX_SEED, "seed of emission and tracing", default=0),
+    },
+}
 BEAM_SOURCE: dict[str, Any] = {
     "type": ["string", "object"],
     "title": "a beam file name or a generator object",
@@ -96,11 +195,16 @@ BEAM_SOURCE: dict[str, Any] = {
               {"if": {"type": "object"}, "then": {
                   "type": "object", "required": ["generator"],
                   "properties": {"generator": {
-                      "enum": ["spot"], "description": "which generator: `spot`, a spot "
-                      "light's beams, uniform in solid angle within its cone"}},
+                      "enum": ["spot", "lights"], "description": "which generator: `spot`, "
+                      "a hard-edged spot light's beams, uniform in solid angle within its "
+                      "cone; `lights`, photons from the scene's `lights` traced through the "
+                      "medium and off its `occluders`"}},
                   "allOf": [{"if": {"properties": {"generator": {"const": "spot"}},
                                     "required": ["generator"]},
-                             "then": SPOT_GENERATOR}]}}],
+                             "then": SPOT_GENERATOR},
+                            {"if": {"properties": {"generator": {"const": "lights"}},
+                                    "required": ["generator"]},
+                             "then": LIGHTS_GENERATOR}]}}],
 }
 TEXTURE: dict[str, Any] = {
     "type": ["string", "object"],
@@ -180,6 +284,9 @@ SCENE_SCHEMA: dict[str, Any] = {
                           "description": "phase function"},
                 "g": _number(-1.0, 1.0, xlo=True, xhi=True, default=0.0,
                              description="phase asymmetry (Schlick's k)"),
+                "bounds": _list(VEC3, 2, "the medium's box `[[min x, y, z], [max x, y, z]]` "
+                                "(default: everywhere); generated beams end at its walls",
+                                title="2 points [[min x, y, z], [max x, y, z]]"),
                 "target": {
                     "type": "object", "required": ["c1", "c2"], "additionalProperties": False,
                     "description": "deduce sigma (and power) from two colours along a beam, "
@@ -204,6 +311,12 @@ SCENE_SCHEMA: dict[str, Any] = {
                       {"if": {"type": "array"},
                        "then": {"items": BEAM_SOURCE, "minItems": 1, "maxItems": MAX_LIST}}],
         },
+        "lights": {"type": "array", "items": LIGHT, "minItems": 1, "maxItems": MAX_LIST,
+                   "description": "light sources, with Mitsuba 3's parameters "
+                   "(docs/lights.md); the `lights` beam generator emits from them"},
+        "occluders": {"type": "array", "items": OCCLUDER, "minItems": 1,
+                      "maxItems": MAX_LIST, "description": "surfaces where beams end and "
+                      "photons bounce (docs/occluders.md)"},
         "textures": {
             "type": "object",
             "propertyNames": {"minLength": 1, "maxLength": MAX_TEXT, "format": "text"},
@@ -366,6 +479,9 @@ def schema_keys(s: dict[str, Any] = SCENE_SCHEMA, prefix: str = "") -> list[tupl
     for a user-chosen key (a parameter, macro or texture name)."""
     out: list[tuple[str, dict]] = []
     seen: set[str] = set()
+    if s.get("type") == "array" and isinstance(s.get("items"), dict):
+        s = s["items"]
+        prefix = prefix[:-1] + "[]." if prefix else prefix
     for branch in _branches(s):
         for name, sub in branch.get("properties", {}).items():
             path = prefix + name
