@@ -25,6 +25,18 @@ BslDir bsl_camera_ray(float fx, float fy, float fz, float rx, float ry, float rz
     return d;
 }
 
+/* Where each ray enters the box [lo, hi] (camera-relative): 0 from inside, the box's
+ * distance from outside (and from past a box the ray misses: no sample lies in it). */
+vfloat bsl_box_entry(BslDir a, float x0, float y0, float z0, float x1, float y1, float z1)
+{
+    vfloat t = VF(0.0f);
+    vfloat ix = VF(1.0f) / a.x, iy = VF(1.0f) / a.y, iz = VF(1.0f) / a.z;
+    t = fmax(t, fmin(x0 * ix, x1 * ix));
+    t = fmax(t, fmin(y0 * iy, y1 * iy));
+    t = fmax(t, fmin(z0 * iz, z1 * iz));
+    return t;
+}
+
 /* Ray end for a camera-space Z depth: depth / dot(dir, f). */
 vfloat bsl_camera_tmax(BslDir a, float fx, float fy, float fz, vfloat depth)
 {

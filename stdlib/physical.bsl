@@ -24,14 +24,16 @@ float chord_transmittance(float s, float zc, float x)
 }
 
 // chord is 0 wherever Equation 3 applies as it stands (docs/geometry.md).
+// Camera rays attenuate only inside the medium's box: from medium_entry on.
 color physical_fe()
 {
-    color t = exp(-sigma_t * z);
+    float d = z - medium_entry;
+    color t = exp(-sigma_t * d);
     if (chord > 0.0) {
         float k = (1.0 - cos_theta) * chord;
-        t = color(chord_transmittance(sigma_t.r, z, sigma_t.r * k),
-                  chord_transmittance(sigma_t.g, z, sigma_t.g * k),
-                  chord_transmittance(sigma_t.b, z, sigma_t.b * k));
+        t = color(chord_transmittance(sigma_t.r, d, sigma_t.r * k),
+                  chord_transmittance(sigma_t.g, d, sigma_t.g * k),
+                  chord_transmittance(sigma_t.b, d, sigma_t.b * k));
     }
     return t;
 }
@@ -40,7 +42,7 @@ color physical_fe()
 // clipped chord.  The render kernel uses it where a shader keeps both (it saves three exps).
 color physical_transmittance()
 {
-    float d = v + z;
+    float d = v + z - medium_entry;
     color t = exp(-sigma_t * d);
     if (chord > 0.0) {
         float k = (1.0 - cos_theta) * chord;

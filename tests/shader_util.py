@@ -36,7 +36,7 @@ from beamsl.renderer.texture import TextureSet
 GROUP = 16  # samples per beam
 OUTPUTS = ("ft", "fb", "fe", "ff", "radiance")
 SAMPLE_ROWS = ("u", "v", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord",
-               "P.x", "P.y", "P.z", "I.x", "I.y", "I.z")
+               "medium_entry", "P.x", "P.y", "P.z", "I.x", "I.y", "I.z")
 BEAM_ROWS = ("beam_start.x", "beam_start.y", "beam_start.z", "beam_dir.x", "beam_dir.y",
              "beam_dir.z", "radius", "length", "power.r", "power.g", "power.b")
 
@@ -122,6 +122,8 @@ def make_samples(nbeams: int = 4, seed: int = 0,
             "beam_dir.y": bd[1], "beam_dir.z": bd[2], "radius": rng.uniform(0.5, 1.5, nbeams),
             "length": rng.uniform(1.0, 4.0, nbeams), "power.r": rng.uniform(0.5, 2, nbeams),
             "power.g": rng.uniform(0.5, 2, nbeams), "power.b": rng.uniform(0.5, 2, nbeams)}
+    # drawn last, so the other values are those of before it existed; below z (>= 1)
+    sample["medium_entry"] = np.where(rng.uniform(size=n) < 0.5, 0.0, rng.uniform(0.0, 0.9, n))
     attrs = {k: f32(np.asarray(v, dtype=np.float64)) for k, v in (attributes or {}).items()}
     return Samples({k: f32(v) for k, v in sample.items()}, {k: f32(v) for k, v in beam.items()},
                    np.arange(nbeams, dtype=np.int32), attrs)

@@ -30,7 +30,7 @@ RENDER_GLOBALS: dict[str, GlobalC] = {
     "u": (("s_u",), True), "v": (("g_v",), True), "z": (("s.z",), True),
     "theta": (("s.theta",), True), "cos_theta": (("s.cos_theta",), True),
     "sin_theta": (("s.sin_theta",), True), "inv_sin_theta": (("s.inv_sin_theta",), True),
-    "chord": (("s.chord",), True),
+    "chord": (("s.chord",), True), "medium_entry": (("m_entry",), True),
     "P": (("(s.px + cam_x)", "(s.py + cam_y)", "(s.pz + cam_z)"), True),
     "I": (("ax", "ay", "az"), True),
     "beamID": (("b_id",), False), "power": (("b_pr", "b_pg", "b_pb"), False),
@@ -296,7 +296,9 @@ __kernel void bsl_render(
     const float cam_x, const float cam_y, const float cam_z,
     const float fx, const float fy, const float fz, const float rx, const float ry,
     const float rz, const float ux, const float uy, const float uz,
-    const float tan_half_fov, const float aspect{args}{nan_param})
+    const float tan_half_fov, const float aspect, const int has_box, const float box_x0,
+    const float box_y0, const float box_z0, const float box_x1, const float box_y1,
+    const float box_z1{args}{nan_param})
 {{
     const int chunks = BSL_TILE / BSL_BLOCK_W;
     const int per_tile = BSL_TILE * BSL_TILE / BSL_LANES;
@@ -314,6 +316,8 @@ __kernel void bsl_render(
     const BslDir ray = bsl_camera_ray(fx, fy, fz, rx, ry, rz, ux, uy, uz, tan_half_fov,
                                       aspect, (float)width, (float)height, pxv, pyv);
     const vfloat ax = ray.x, ay = ray.y, az = ray.z;
+    const vfloat m_entry = has_box ? bsl_box_entry(ray, box_x0, box_y0, box_z0, box_x1, box_y1,
+                                                   box_z1) : VF(0.0f);
     vfloat tmax = VF(INFINITY);
     if (has_depth) {{
         float tm[BSL_LANES];

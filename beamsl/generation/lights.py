@@ -15,10 +15,10 @@ from typing import Any, Sequence, Union
 import numpy as np
 
 from ..base.diagnostics import BeamslError
+from ..base.values import check_bounds, is_real, shown, vec3
 from ..renderer.budget import check_allocation
 from .sampling import SAMPLERS, SOBOL_MAX_POINTS, unit_samples
 from .spot import orthonormal_frame
-from .values import check_bounds, is_real, shown, vec3
 
 MAX_PHOTONS = 2 ** 31 - 1  # photon and beam ids are int32 on the device
 SAMPLE_DIMS = 4  # every light's emission uses 4 unit numbers a photon

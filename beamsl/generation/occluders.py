@@ -35,8 +35,8 @@ import numpy as np
 
 from ..base.diagnostics import BeamslError
 from ..base.inputs import UNCONFINED, FileAccess, GiB, read_limited, shown_path
+from ..base.values import shown, vec3
 from ..renderer.beams import Beams
-from .values import shown, vec3
 
 # A ray's origin must lie farther than EPS_REL times the coordinate scale from a surface to
 # hit it (module docstring): 1e4 times float64 rounding, while a wall 1e-7 beside a ray's

@@ -21,12 +21,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..base.diagnostics import BeamslError
+from ..base.values import is_real, shown
 from ..lang.shader_kinds import PHASE_MODELS
 from ..renderer.beams import Beams
 from ..renderer.budget import BYTES_PER_BEAM, physical_memory
 from ..renderer.medium import Medium
 from .spot import MAX_COUNT, MIN_TRANSMITTANCE
-from .values import is_real, shown
 
 if TYPE_CHECKING:
     from .lights import Photons

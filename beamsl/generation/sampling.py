@@ -13,8 +13,8 @@ import inspect
 import numpy as np
 
 from ..base.diagnostics import BeamslError
+from ..base.values import shown
 from ..renderer.budget import check_allocation
-from .values import shown
 
 SAMPLERS = ("sobol", "random")
 SOBOL_MAX_POINTS = 2 ** 30  # SciPy's Sobol' engine has 30 bits

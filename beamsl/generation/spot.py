@@ -13,9 +13,9 @@ from typing import Sequence
 import numpy as np
 
 from ..base.diagnostics import BeamslError
+from ..base.values import check_bounds, is_real, positive, shown, vec3
 from ..renderer.beams import Beams
 from ..renderer.budget import BYTES_PER_BEAM, check_allocation
-from .values import check_bounds, is_real, positive, shown, vec3
 
 # SmallUPBP caps a beam where its transmittance falls to 1e-9.
 MIN_TRANSMITTANCE = 1e-9

@@ -479,14 +479,17 @@ def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
 def _medium(m: dict[str, Any], where: str) -> tuple[Medium, np.ndarray | None]:
     phase = m.get("phase", "isotropic")
     g = m.get("g", 0.0)
+    bounds = m.get("bounds")
     if "target" in m:
         t = m["target"]
         with _at("medium.target", where):
             med, power = Medium.from_target_colors(t["c1"], t["c2"], t.get("power"),
                                                    t.get("albedo"), t.get("z", 0.0), phase, g)
+        with _at("medium", where):
+            med = Medium(med.sigma_s, med.sigma_a, phase, g, bounds)
         return med, (power if t.get("albedo") is not None else None)
     with _at("medium", where):
-        return Medium(m.get("sigma_s", 0.1), m.get("sigma_a", 0.0), phase, g), None
+        return Medium(m.get("sigma_s", 0.1), m.get("sigma_a", 0.0), phase, g, bounds), None
 
 
 def _check_beam_memory(spec: Any, where: str) -> None:

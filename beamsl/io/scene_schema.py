@@ -284,8 +284,9 @@ SCENE_SCHEMA: dict[str, Any] = {
                           "description": "phase function"},
                 "g": _number(-1.0, 1.0, xlo=True, xhi=True, default=0.0,
                              description="phase asymmetry (Schlick's k)"),
-                "bounds": _list(VEC3, 2, "the medium's box `[[min x, y, z], [max x, y, z]]` "
-                                "(default: everywhere); generated beams end at its walls",
+                "bounds": _list(VEC3, 2, "the box the medium fills, `[[min x, y, z], [max x, "
+                                "y, z]]` (default: everywhere): camera rays attenuate only "
+                                "inside it, and generated beams end at its walls",
                                 title="2 points [[min x, y, z], [max x, y, z]]"),
                 "target": {
                     "type": "object", "required": ["c1", "c2"], "additionalProperties": False,

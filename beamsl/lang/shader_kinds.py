@@ -82,6 +82,9 @@ BEAM_GLOBALS: tuple[GlobalVar, ...] = (
               "inside, near-parallel) the exact chord integral of the kernel over k(u)"),
     GlobalVar("chord", F, S,
               "half the clipped chord's effective length (0 where Equation 3 applies as is)"),
+    GlobalVar("medium_entry", F, S,
+              "distance along the camera ray from the eye to where it enters the medium's "
+              "box (0 when the eye is inside it or the medium is everywhere)"),
     GlobalVar("P", VEC, S, "world position of the sample"),
     GlobalVar("I", VEC, S, "unit direction of the camera ray (eye towards the sample)"),
     GlobalVar("beamID", I, B, "the beam's integer id"),

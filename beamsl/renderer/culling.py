@@ -64,6 +64,8 @@ def contribution_bounds(seg: Any, medium: Medium, kernel: str) -> np.ndarray:
         g = k0 / sin_min
     if kernel == "epanechnikov":
         g = np.minimum(g, 3 * np.sqrt(L * L + 4 * r * r) / (2 * np.pi * r * r))
+    if medium.bounds is not None:  # no attenuation before the box: drop the eye's share
+        zmin = np.zeros_like(zmin)
     att = np.exp(-medium.sigma_t[None, :] * (zmin + np.asarray(seg.v0, np.float64))[:, None])
     return (medium.sigma_s[None, :] * phase_max(medium) * np.asarray(seg.power, np.float64)
             * g[:, None] * att)

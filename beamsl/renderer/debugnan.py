@@ -123,7 +123,7 @@ def _sample_env(shader: Shader, seg: Segments, camera: Camera, medium: Medium,
                        kernel=options.kernel)
     at = {k: np.reshape(smp[k], (1,) + np.shape(smp[k])) for k in (*SAMPLE_NAMES, "v", "p")}
     env = sample_env(scene_globals(medium, options), at, a[None], seg, np.array([i]), cam,
-                     segment_attributes(shader, seg))
+                     segment_attributes(shader, seg), medium.bounds)
     for k, v in env.items():
         if not isinstance(v, str) and np.asarray(v).dtype.kind == "f":
             env[k] = _round32(v)

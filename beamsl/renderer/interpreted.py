@@ -42,7 +42,8 @@ def render_interp(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
             if pi.size:
                 hits += pi.size
                 at = {k: smp[k][pi, si] for k in (*SAMPLE_NAMES, "v", "p")}
-                env = sample_env(scene, at, dirs[p0 + pi], seg, si, cam, attrs)
+                env = sample_env(scene, at, dirs[p0 + pi], seg, si, cam, attrs,
+                                 binding.medium.bounds)
                 res = interp.run(env, pi.size)["contribution"]
                 np.add.at(out, p0 + pi, res.T)
             bar.update(p1)
@@ -52,18 +53,32 @@ def render_interp(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     return RenderResult(image, stats)
 
 
+def box_entry(dirs: np.ndarray, cam: np.ndarray, bounds: Any) -> np.ndarray:
+    """Where each ray from ``cam`` along ``dirs`` (N, 3) enters the box ``bounds`` (0 from
+    inside or with no box), in float64."""
+    if bounds is None:
+        return np.zeros(len(dirs))
+    lo, hi = (np.asarray(b, dtype=np.float64) - cam for b in bounds)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / dirs
+        a, b = lo * inv, hi * inv
+    near = np.where(np.isnan(a), -np.inf, np.fmin(a, b))  # 0 * inf: the ray's own plane
+    return np.maximum(near.max(axis=1), 0.0)
+
+
 SAMPLE_NAMES = ("u", "z", "theta", "cos_theta", "sin_theta", "inv_sin_theta", "chord")
 
 
 def sample_env(scene: Mapping[str, Any], at: Mapping[str, np.ndarray], dirs: np.ndarray,
                seg: Any, si: np.ndarray, cam: np.ndarray,
-               attrs: Mapping[str, np.ndarray]) -> dict[str, Any]:
+               attrs: Mapping[str, np.ndarray], bounds: Any = None) -> dict[str, Any]:
     """The interpreter's globals for N pixel x segment pairs: ``at`` holds the N samples'
     fields (``beam_samples`` output picked at the pairs), ``dirs`` (N, 3) their rays,
-    ``si`` their segment indices."""
+    ``si`` their segment indices; ``bounds`` is the medium's box (None: everywhere)."""
     env: dict[str, Any] = dict(scene)
     for name in SAMPLE_NAMES:
         env[name] = at[name]
+    env["medium_entry"] = box_entry(dirs, cam, bounds)
     env["v"] = at["v"] + seg.v0[si]
     env["P"] = (at["p"] + cam).T
     env["I"] = dirs.T

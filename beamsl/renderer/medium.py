@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..base.diagnostics import BeamslError
+from ..base.values import check_bounds
 from ..lang.shader_kinds import PHASE_MODELS
 
 
@@ -59,12 +60,14 @@ def _scalar(value: object, name: str, lo: float, hi: float, closed: bool = False
 class Medium:
     """A homogeneous medium: RGB sigma_s and sigma_a, and a phase function
     (``isotropic``, ``hg``/``henyey-greenstein`` with ``g``, ``schlick`` with ``g`` as k,
-    ``rayleigh``)."""
+    ``rayleigh``), filling the box ``bounds`` ((min, max)) or, with None, everywhere.
+    Camera rays attenuate only inside the box (the ``medium_entry`` global)."""
 
     sigma_s: np.ndarray = field(default_factory=lambda: np.full(3, 0.1))
     sigma_a: np.ndarray = field(default_factory=lambda: np.zeros(3))
     phase: str = "isotropic"
     g: float = 0.0
+    bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         self.sigma_s = _rgb(self.sigma_s, "sigma_s")
@@ -73,6 +76,8 @@ class Medium:
             raise BeamslError(f"unknown phase function {_shown(self.phase)} (choose from "
                               f"{', '.join(sorted(PHASE_MODELS))})")
         self.g = _scalar(self.g, "phase asymmetry g", -1.0, 1.0)
+        if self.bounds is not None:
+            self.bounds = check_bounds(self.bounds, None)
 
     @property
     def sigma_t(self) -> np.ndarray:

@@ -176,7 +176,7 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
                        *[np.float32(x) for x in f], *[np.float32(x) for x in r],
                        *[np.float32(x) for x in u],
                        np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(W / H),
-                       *extra]
+                       *_box_args(binding.medium, camera), *extra]
     nan_buf = None
     if options.debug_nan:
         nan_report = np.array([-1, -1], dtype=np.int32)
@@ -197,6 +197,16 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     if nan_buf is not None:
         stats.update(_nan_report(queue, nan_buf, W))
     return RenderResult(out, stats)
+
+
+def _box_args(medium: Any, camera: Camera) -> list[Any]:
+    """The medium's box relative to the camera (in float64, then float32), for the
+    kernel's medium_entry; (0, zeros) for a medium everywhere."""
+    if medium.bounds is None:
+        return [np.int32(0), *[np.float32(0.0)] * 6]
+    cam = np.asarray(camera.position, dtype=np.float64)
+    lo, hi = (np.asarray(b, dtype=np.float64) - cam for b in medium.bounds)
+    return [np.int32(1), *[np.float32(x) for x in (*lo, *hi)]]
 
 
 def _check_work_group(ctx: Any, kern: Any, ks: KernelSource, options: RenderOptions) -> None:
