@@ -9,6 +9,7 @@ Mitsuba's: intensity W/sr, irradiance W/m^2, radiance W/(m^2 sr), RGB; angles in
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Sequence, Union
 
@@ -206,7 +207,7 @@ def _ramp_mass(v: np.ndarray, alpha: float, width: float) -> np.ndarray:
 
 # --- lights --------------------------------------------------------------------------
 
-class Light:
+class Light(ABC):
     """What every light offers: its exact emitted power and its photons."""
 
     group: str
@@ -218,15 +219,15 @@ class Light:
         where = getattr(self, "where", None)
         return where if isinstance(where, str) and where else type(self).__name__
 
+    @abstractmethod
     def power(self, bounds: Bounds | None = None) -> np.ndarray:
         """Total emitted power (3,) in W (RGB)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def emit(self, u: np.ndarray, bounds: Bounds | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
         """Photon origins (n, 3) and unit directions (n, 3) from unit samples ``u``
         (n, 4), distributed exactly as the light emits its power."""
-        raise NotImplementedError
 
 
 @dataclass(eq=False)
@@ -485,8 +486,9 @@ class _AreaLight(Light):
         """pi L A."""
         return _finite_power(math.pi * self.area, self.radiance, self._where())
 
+    @abstractmethod
     def _local_points(self, u0: np.ndarray, u1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
+        """Points on the shape in its own frame (z = 0) from two unit samples."""
 
     def emit(self, u: np.ndarray, bounds: Bounds | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
