@@ -241,3 +241,218 @@ def laser_identity(sigma_s: ArrayLike, rho: float, power: ArrayLike, t_beam: Arr
     (over the offset along the common perpendicular): sigma_s rho Phi T_beam T_eye / sin."""
     return (np.asarray(sigma_s, float) * rho * np.asarray(power, float)
             * np.asarray(t_beam, float) * np.asarray(t_eye, float) / sin_theta)
+
+
+# --- Mitsuba-style point and spot lights in a box medium ------------------------------
+#
+# ``light_single_scatter`` is the reference of tests/test_light_convergence.py and
+# benchmarks/lights.py: the single-scattered radiance of a point light or a Mitsuba 3 spot
+# (linear-in-angle falloff between beam_width and cutoff_angle), written here from the
+# definitions again and sharing no code with beamsl.generation.  Unlike
+# ``spot_single_scatter`` it follows the renderer's bounded medium exactly: camera rays
+# attenuate only from where they enter the box, and light only over the part of the
+# light-to-point segment inside it.
+
+def light_profile(light: object) -> dict:
+    """A light's parameters as plain numbers: ``kind`` ("point" / "spot"), ``position``
+    (3,), ``intensity`` (3,) W/sr (on-axis for a spot) and, for a spot, ``axis`` (unit),
+    ``alpha`` (cutoff) and ``beta`` (beam width), half angles in radians.
+
+    ``light`` is a mapping or an object with the attributes ``position``, ``intensity``
+    and, for a spot, ``direction``, ``cutoff_angle`` and ``beam_width`` (degrees, Mitsuba's
+    names; beam_width None: 3/4 of the cutoff, Mitsuba's default).  Only these numbers are
+    read, so a beamsl light object can be passed without its methods being used."""
+    get = light.get if isinstance(light, dict) else (lambda k, d=None: getattr(light, k, d))
+    out = {"position": np.asarray(get("position"), float).reshape(3),
+           "intensity": np.broadcast_to(np.asarray(get("intensity", 1.0), float).reshape(-1),
+                                        (3,)).copy()}
+    direction = get("direction")
+    kind = get("kind", get("type", "point" if direction is None else "spot"))
+    out["kind"] = kind
+    if kind == "spot":
+        axis = np.asarray(direction, float).reshape(3)
+        out["axis"] = axis / np.linalg.norm(axis)
+        cutoff = float(get("cutoff_angle", 20.0))
+        width = get("beam_width")
+        width = 0.75 * cutoff if width is None else float(width)
+        out["alpha"], out["beta"] = np.radians(cutoff), np.radians(width)
+    elif kind != "point":
+        raise ValueError(f"unknown light kind {kind!r}")
+    return out
+
+
+def spot_falloff(theta: np.ndarray, alpha: float, beta: float) -> np.ndarray:
+    """Mitsuba 3's spot falloff at angle ``theta`` from the axis: 1 within ``beta``, then
+    (alpha - theta) / (alpha - beta) down to 0 at the cutoff ``alpha``, 0 beyond."""
+    th = np.asarray(theta, float)
+    if alpha > beta:
+        ramp = np.clip((alpha - th) / (alpha - beta), 0.0, 1.0)
+    else:
+        ramp = np.zeros_like(th)
+    return np.where(th <= beta, 1.0, np.where(th < alpha, ramp, 0.0))
+
+
+def _quadric_roots(o: np.ndarray, a: np.ndarray, axis: np.ndarray,
+                   cos_g: float) -> list[float]:
+    """Every t where ``o + t a`` makes the angle acos(+-cos_g) with ``axis`` (roots of
+    (p.axis)^2 = cos_g^2 |p|^2), by the cancellation-free quadratic formula."""
+    od, ad, oa = float(o @ axis), float(a @ axis), float(o @ a)
+    c2 = cos_g * cos_g
+    qa = ad * ad - c2          # |a| = 1
+    qb = od * ad - c2 * oa     # half the linear coefficient
+    qc = od * od - c2 * float(o @ o)
+    if abs(qa) <= 1e-300:
+        return [-qc / (2.0 * qb)] if qb != 0.0 else []
+    disc = qb * qb - qa * qc
+    if disc < 0.0:
+        return []
+    q = -(qb + np.copysign(np.sqrt(disc), qb))
+    return [q / qa, qc / q] if q != 0.0 else [0.0]
+
+
+def _slab_near_far(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Entry and exit distances (n,) of rays o + s d (rows; d need not be unit) with the
+    box [lo, hi] (entry > exit: a miss)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta = (lo - o) / d
+        tb = (hi - o) / d
+    inside = (o >= lo) & (o <= hi)
+    flat = d == 0.0
+    near = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+    far = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+    return near.max(axis=-1), far.min(axis=-1)
+
+
+def _graded_panels(s_near: float, s_far: float, base: float, grading: float,
+                   h_max: float) -> np.ndarray:
+    """Panel edges from s_near to s_far (distances from the 1/d^2 peak): a geometric
+    sequence base * grading^k, then no panel wider than h_max."""
+    edges = [s_near]
+    g = base
+    while g <= s_near:
+        g *= grading
+    while g < s_far:
+        edges.append(g)
+        g *= grading
+    edges.append(s_far)
+    out = [s_near]
+    for e0, e1 in zip(edges[:-1], edges[1:]):
+        k = max(1, int(np.ceil((e1 - e0) / h_max))) if np.isfinite(h_max) else 1
+        out.extend(e0 + (e1 - e0) * np.arange(1, k + 1) / k)
+    return np.asarray(out)
+
+
+def light_single_scatter(eye: ArrayLike, dirs: ArrayLike, tmax: ArrayLike, light: object,
+                         sigma_s: ArrayLike, sigma_a: ArrayLike, phase: Phase = "isotropic",
+                         bounds: tuple[ArrayLike, ArrayLike] | None = None,
+                         nodes: int = 16, grading: float = 2.0,
+                         h_max: float | None = None) -> np.ndarray:
+    """Single-scattered radiance (..., 3) of a point light or a Mitsuba spot along the
+    camera rays ``dirs`` (..., 3; need not be unit) from ``eye``, each ending at ``tmax``
+    (broadcast; +inf allowed):
+
+        L = int sigma_s rho(cos) I(omega) / d^2 exp(-sigma_t d_in) exp(-sigma_t (t - t_in)) dt
+
+    over the part of the ray inside the medium box ``bounds`` ((min, max); None: the
+    medium fills space).  ``d`` is the light-to-point distance, ``d_in`` the part of that
+    segment inside the box (= d for a light inside it), ``t_in`` where the ray enters the
+    box (0 from inside), ``I(omega) = I0 f(theta)`` (``light_profile``; f = 1 for a point
+    light) and ``cos`` the cosine between the light's propagation direction at the point
+    and the direction to the eye (stdlib/phase.bsl's convention).
+
+    Quadrature: each ray is cut where the integrand is not smooth or peaks: where it
+    crosses the spot's cutoff and beam-width cones, the plane through the light normal to
+    the axis, and the point closest to the light (the peak of 1/d^2); each piece gets
+    ``nodes``-point Gauss-Legendre panels growing by ``grading`` away from that point and
+    none wider than ``h_max`` (default: one mean free path, at most a tenth of the box
+    diagonal).
+    """
+    lp = light_profile(light)
+    eye = np.asarray(eye, float)
+    d_all = np.asarray(dirs, float)
+    shape = d_all.shape[:-1]
+    rays = d_all.reshape(-1, 3)
+    rays = rays / np.linalg.norm(rays, axis=1, keepdims=True)
+    tmax = np.broadcast_to(np.asarray(tmax, float), shape).reshape(-1)
+    s_s = np.broadcast_to(np.asarray(sigma_s, float), (3,))
+    s_t = s_s + np.broadcast_to(np.asarray(sigma_a, float), (3,))
+    lpos = lp["position"]
+    spot = lp["kind"] == "spot"
+    if bounds is None:
+        lo_b = hi_b = None
+    else:
+        lo_b = np.asarray(bounds[0], float) - lpos  # everything relative to the light
+        hi_b = np.asarray(bounds[1], float) - lpos
+    st_max, st_min = float(s_t.max()), float(s_t.min())
+    if h_max is None:
+        h_max = 1.0 / st_max if st_max > 0.0 else np.inf
+        if lo_b is not None:
+            h_max = min(h_max, 0.1 * float(np.linalg.norm(hi_b - lo_b)))
+    cones = []
+    if spot:
+        for ang in (lp["alpha"], lp["beta"]):
+            if 0.0 < ang < np.pi:
+                cones.append(float(np.cos(ang)))
+    gx, gw = _gauss_legendre(nodes)
+    o = eye - lpos
+    out = np.zeros((len(rays), 3))
+    for i, a in enumerate(rays):
+        lo, hi = 0.0, float(tmax[i])
+        if lo_b is not None:
+            near, far = _slab_near_far(o, a, lo_b, hi_b)
+            lo, hi = max(lo, float(near)), min(hi, float(far))
+        t_in = lo
+        if not hi > lo:
+            continue
+        t_peak = -float(o @ a)
+        d0 = float(np.linalg.norm(o + t_peak * a))
+        base = max(d0, 1e-12 * max(1.0, abs(t_peak)))
+        cuts = [t_peak]
+        if spot:
+            ad = float(a @ lp["axis"])
+            if ad != 0.0:
+                cuts.append(-float(o @ lp["axis"]) / ad)
+            for c in cones:
+                cuts += _quadric_roots(o, a, lp["axis"], c)
+        if not np.isfinite(hi):  # no box: the tail, to where it no longer counts
+            far_end = max(lo, t_peak) + base * _TAIL_SPAN
+            if st_min > 0.0:
+                far_end = min(far_end, max(lo, t_peak) + _EXTINCTION_CUTOFF / st_min)
+            hi = far_end
+        edges = sorted({lo, hi, *[c for c in cuts if lo < c < hi]})
+        ts, ws = [], []
+        for u0, u1 in zip(edges[:-1], edges[1:]):
+            if not u1 > u0:
+                continue
+            if spot:  # wholly outside the cutoff cone: nothing
+                mid = o + 0.5 * (u0 + u1) * a
+                if float(mid @ lp["axis"]) <= np.cos(lp["alpha"]) * float(np.linalg.norm(mid)):
+                    continue
+            if u0 >= t_peak:
+                s = t_peak + _graded_panels(u0 - t_peak, u1 - t_peak, base, grading, h_max)
+            else:
+                s = t_peak - _graded_panels(t_peak - u1, t_peak - u0, base, grading, h_max)
+            e0, e1 = s[:-1], s[1:]
+            half = 0.5 * (e1 - e0)
+            ts.append((0.5 * (e0 + e1))[:, None] + half[:, None] * gx[None, :])
+            ws.append(np.abs(half)[:, None] * gw[None, :])
+        if not ts:
+            continue
+        t = np.concatenate([x.ravel() for x in ts])
+        w = np.concatenate([x.ravel() for x in ws])
+        p = o[None, :] + t[:, None] * a[None, :]      # relative to the light
+        d = np.linalg.norm(p, axis=1)
+        cos_theta = -(p @ a) / d                       # propagation (p / d) . to-eye (-a)
+        weight = w * phase_value(phase, cos_theta) / (d * d)
+        if spot:
+            theta = np.arccos(np.clip((p @ lp["axis"]) / d, -1.0, 1.0))
+            weight = weight * spot_falloff(theta, lp["alpha"], lp["beta"])
+        if lo_b is None:
+            d_in = d
+        else:  # the point is in the box (convex): the segment is inside from its entry on
+            s_entry, _ = _slab_near_far(np.zeros((1, 3)), p, lo_b, hi_b)
+            d_in = d * (1.0 - np.clip(s_entry, 0.0, 1.0))
+        atten = np.exp(-(d_in + t - t_in)[:, None] * s_t[None, :])
+        out[i] = s_s * lp["intensity"] * (weight[:, None] * atten).sum(axis=0)
+    return out.reshape(*shape, 3)
