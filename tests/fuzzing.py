@@ -904,6 +904,9 @@ def gen_shader(cid: CaseId, folder: Path, opencl: bool = False, loop: bool = Fal
 # --- scene files -------------------------------------------------------------------------
 
 EXAMPLES = ("spot_fog", "figure4", "figure5", "revival")
+# scenes with lights, occluders and a medium box (the "scene+lights" kind: a kind of its
+# own, so the inputs of the others, and the long run's recorded ids, stay as they were)
+LIGHT_EXAMPLES = ("sphere_shadow", "lit_box")
 PATH_TRICKS = ["/dev/zero", "../../etc/passwd", "/etc/passwd", "a\nb", "*/", "d*/x", "",
                ".", "/", "\u00e9", "\ud800", "x" * 10000, "/proc/self/mem", "scene.json.",
                "~/x", "\x00", "C:\\x", "ramp.png", "spirals.npz", "physical.bsl"]
@@ -1133,9 +1136,10 @@ def _scene_run(path: Path, opencl: bool = False) -> str:
     return f"accepted; render skipped ({pixels} pixels x {nseg} segments)"
 
 
-def gen_scene(cid: CaseId, folder: Path, opencl: bool = False) -> Probe:
+def gen_scene(cid: CaseId, folder: Path, opencl: bool = False,
+              examples: Sequence[str] = EXAMPLES) -> Probe:
     rng = cid.rng()
-    example = rng.choice(EXAMPLES)
+    example = rng.choice(examples)
     doc = _copy_example(example, folder, rng)
     notes = [f"from {example}"]
     mutated: set[str] = set()
@@ -1570,6 +1574,7 @@ for _k in ("shader", "scene", "beams", "cli"):
     GENERATORS[_k + "+cl"] = with_opencl(_k)
 GENERATORS["cli+proc"] = cli_subprocess
 GENERATORS["shader+loop"] = lambda cid, folder: gen_shader(cid, folder, loop=True)
+GENERATORS["scene+lights"] = lambda cid, folder: gen_scene(cid, folder, examples=LIGHT_EXAMPLES)
 
 
 # --- running plans in supervised worker processes ----------------------------------------

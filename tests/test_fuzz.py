@@ -18,11 +18,12 @@ import fuzzing
 from fuzzing import CaseId, Outcome, Probe, location_problem, run_plan, summarise
 
 # inputs per (kind, seed); seeds 0..SEEDS-1 of each.  "+cl" renders through OpenCL,
-# "cli+proc" runs the real beamslc executable, "shader+loop" is a valid shader with a loop at
-# the int32 limits that the kernel and the interpreter must agree on (and not hang).
+# "cli+proc" runs the real beamslc executable, "scene+lights" mutates the scenes with lights
+# and occluders, "shader+loop" is a valid shader with a loop at the int32 limits that the
+# kernel and the interpreter must agree on (and not hang).
 SEEDS = 4
 PER_SEED = {"shader": 25, "scene": 35, "beams": 35, "cli": 20,
-            "shader+cl": 1, "scene+cl": 1, "cli+proc": 1, "shader+loop": 1}
+            "shader+cl": 1, "scene+cl": 1, "cli+proc": 1, "shader+loop": 1, "scene+lights": 8}
 # (kind, seed) whose inputs hit a bug not fixed yet: xfail(strict) naming the bug, so the
 # fix that lands turns them into failures to be unmarked.
 KNOWN: dict[tuple[str, int], str] = {}

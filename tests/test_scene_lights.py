@@ -129,3 +129,14 @@ def test_a_bad_mesh_file_names_the_key(tmp_path: Path) -> None:
         load_scene(_scene(tmp_path, data))
     assert info.value.message.startswith("occluders[2].file: mesh 'broken.obj': "), \
         info.value.message
+
+
+def test_lights_that_emit_nothing_are_refused_naming_the_scene(tmp_path: Path) -> None:
+    # found by the scene+lights fuzz kind: the refusal named only emit_photons
+    data = copy.deepcopy(SHADOW)
+    data["lights"][0]["intensity"] = 0
+    path = _scene(tmp_path, data)
+    with pytest.raises(BeamslError) as info:
+        load_scene(path)
+    assert info.value.where == str(path)
+    assert info.value.message.startswith("beams: the lights emit no power"), info.value.message

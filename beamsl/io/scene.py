@@ -281,15 +281,17 @@ def _validate(data: Any, where: str, overridden: Mapping[str, str] = {}) -> None
 
 
 @contextmanager
-def _at(section: str, where: str, overridden: Mapping[str, str] = {}) -> Iterator[None]:
-    """Give a component's BeamslError (Camera, Medium, the spot generator, RenderOptions)
+def _at(section: str, where: str, overridden: Mapping[str, str] = {},
+        components: Collection[str] = ("camera",)) -> Iterator[None]:
+    """Give a component's BeamslError (Camera, Medium, the generators, RenderOptions)
     the scene file as ``where`` and the key path at the start of its message: a message
     that begins with one of the section's keys in quotes (``'look_at' must ...``) names
-    that key, any other names the section."""
+    that key, any other names the section.  ``components`` are the ``where``s the
+    components give of their own (any other names a file the scene names)."""
     try:
         yield
     except BeamslError as exc:
-        if exc.where not in (None, "camera", where):  # from a file the scene names
+        if exc.where not in (None, where, *components):  # from a file the scene names
             raise
         msg = exc.message
         keys = _KEYS.get(re.sub(r"\[\d+\]$", "", section), ())
@@ -604,7 +606,7 @@ def _traced_beams(spec: dict[str, Any], key: str, where: str, world: _World) -> 
     if not world.lights:
         raise BeamslError(f"{key}.generator: 'lights' emits from the scene's lights, and "
                           "it has none (add a 'lights' list)", where)
-    with _at(key, where):
+    with _at(key, where, components=("emit_photons", "trace_photons")):
         photons = emit_photons(world.lights, int(spec["count"]), seed=int(spec.get("seed", 0)),
                                sampler=spec.get("sampler", "sobol"), bounds=world.bounds)
         return trace_photons(photons, world.medium, bounds=world.bounds,
