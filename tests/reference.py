@@ -324,24 +324,6 @@ def _slab_near_far(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
     return near.max(axis=-1), far.min(axis=-1)
 
 
-def _graded_panels(s_near: float, s_far: float, base: float, grading: float,
-                   h_max: float) -> np.ndarray:
-    """Panel edges from s_near to s_far (distances from the 1/d^2 peak): a geometric
-    sequence base * grading^k, then no panel wider than h_max."""
-    edges = [s_near]
-    g = base
-    while g <= s_near:
-        g *= grading
-    while g < s_far:
-        edges.append(g)
-        g *= grading
-    edges.append(s_far)
-    out = [s_near]
-    for e0, e1 in zip(edges[:-1], edges[1:]):
-        k = max(1, int(np.ceil((e1 - e0) / h_max))) if np.isfinite(h_max) else 1
-        out.extend(e0 + (e1 - e0) * np.arange(1, k + 1) / k)
-    return np.asarray(out)
-
 
 def light_single_scatter(eye: ArrayLike, dirs: ArrayLike, tmax: ArrayLike, light: object,
                          sigma_s: ArrayLike, sigma_a: ArrayLike, phase: Phase = "isotropic",
@@ -430,9 +412,9 @@ def light_single_scatter(eye: ArrayLike, dirs: ArrayLike, tmax: ArrayLike, light
                 if float(mid @ lp["axis"]) <= np.cos(lp["alpha"]) * float(np.linalg.norm(mid)):
                     continue
             if u0 >= t_peak:
-                s = t_peak + _graded_panels(u0 - t_peak, u1 - t_peak, base, grading, h_max)
+                s = t_peak + _panels_one_side(u0 - t_peak, u1 - t_peak, base, grading, h_max)
             else:
-                s = t_peak - _graded_panels(t_peak - u1, t_peak - u0, base, grading, h_max)
+                s = t_peak - _panels_one_side(t_peak - u1, t_peak - u0, base, grading, h_max)
             e0, e1 = s[:-1], s[1:]
             half = 0.5 * (e1 - e0)
             ts.append((0.5 * (e0 + e1))[:, None] + half[:, None] * gx[None, :])

@@ -41,14 +41,26 @@ def vec3(value: object, field: str, where: str | None, limit: float | None = Non
     return arr
 
 
-def positive(value: object, field: str, where: str | None) -> float:
-    """A finite number > 0."""
+def _real(value: object, field: str, where: str | None) -> float:
     try:
         if not is_real(value):
             raise TypeError
-        x = float(value)  # type: ignore[arg-type]
+        return float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError, OverflowError):
         raise BeamslError(f"'{field}' must be a number, got {shown(value)}", where) from None
+
+
+def number(value: object, field: str, where: str | None) -> float:
+    """A finite number."""
+    x = _real(value, field, where)
+    if not math.isfinite(x):
+        raise BeamslError(f"'{field}' is not finite ({x})", where)
+    return x
+
+
+def positive(value: object, field: str, where: str | None) -> float:
+    """A finite number > 0."""
+    x = _real(value, field, where)
     if not math.isfinite(x) or x <= 0.0:
         raise BeamslError(f"'{field}' must be finite and > 0, got {x}", where)
     return x

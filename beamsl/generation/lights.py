@@ -16,7 +16,7 @@ from typing import Any, Sequence, Union
 import numpy as np
 
 from ..base.diagnostics import BeamslError
-from ..base.values import check_bounds, is_real, shown, vec3
+from ..base.values import check_bounds, number, shown, vec3
 from ..renderer.budget import check_allocation
 from .sampling import SAMPLERS, SOBOL_MAX_POINTS, unit_samples
 from .spot import orthonormal_frame
@@ -63,20 +63,9 @@ def _unit(value: object, name: str, where: str) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _number(value: object, name: str, where: str) -> float:
-    try:
-        if not is_real(value):
-            raise TypeError
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        raise BeamslError(f"'{name}' must be a number, got {shown(value)}", where) from None
-    if not math.isfinite(x):
-        raise BeamslError(f"'{name}' is not finite ({x})", where)
-    return x
-
 
 def _positive(value: object, name: str, where: str) -> float:
-    x = _number(value, name, where)
+    x = number(value, name, where)
     if x <= 0.0:
         raise BeamslError(f"'{name}' must be > 0, got {x}", where)
     return x
@@ -282,13 +271,13 @@ class SpotLight(Light):
         self.position = vec3(self.position, "position", w)
         self.direction = _unit(self.direction, "direction", w)
         self.intensity = _rgb(self.intensity, "intensity", w)
-        cutoff = _number(self.cutoff_angle, "cutoff_angle", w)
+        cutoff = number(self.cutoff_angle, "cutoff_angle", w)
         if not 0.0 < cutoff <= 180.0:
             raise BeamslError(f"'cutoff_angle' must be in (0, 180] degrees, got {cutoff}", w)
         self.cutoff_angle = cutoff
         if self.beam_width is None:
             self.beam_width = cutoff * 3.0 / 4.0
-        width = _number(self.beam_width, "beam_width", w)
+        width = number(self.beam_width, "beam_width", w)
         if not 0.0 <= width <= cutoff:
             raise BeamslError(f"'beam_width' must be in [0, cutoff_angle = {cutoff}] degrees, "
                               f"got {width}", w)
