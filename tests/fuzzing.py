@@ -1575,6 +1575,8 @@ for _k in ("shader", "scene", "beams", "cli"):
 GENERATORS["cli+proc"] = cli_subprocess
 GENERATORS["shader+loop"] = lambda cid, folder: gen_shader(cid, folder, loop=True)
 GENERATORS["scene+lights"] = lambda cid, folder: gen_scene(cid, folder, examples=LIGHT_EXAMPLES)
+GENERATORS["scene+lights+cl"] = lambda cid, folder: gen_scene(cid, folder, examples=LIGHT_EXAMPLES,
+                                                              opencl=True)
 
 
 # --- running plans in supervised worker processes ----------------------------------------

@@ -36,11 +36,11 @@ from fuzzing import KINDS, CaseId, Outcome  # noqa: E402
 
 
 def plan(count: int, seed: int, opencl_every: int, proc_every: int,
-         loop_every: int) -> list[CaseId]:
+         loop_every: int, kinds: Sequence[str] = KINDS) -> list[CaseId]:
     out = []
     for i in range(count):
-        kind = KINDS[i % len(KINDS)]
-        turn = i // len(KINDS)
+        kind = kinds[i % len(kinds)]
+        turn = i // len(kinds)
         if opencl_every and turn % opencl_every == opencl_every - 1:
             kind += "+cl"
         elif kind == "cli" and proc_every and turn % proc_every == proc_every // 2:
@@ -151,7 +151,7 @@ def report(t: Tally, args: argparse.Namespace, wall_s: float) -> str:
         "",
         f"Run: `tools/fuzz_long.py --count {args.count} --seed {args.seed} --jobs {args.jobs} "
         f"--opencl-every {args.opencl_every} --proc-every {args.proc_every} --loop-every "
-        f"{args.loop_every}` on {when}, "
+        f"{args.loop_every} --kinds {args.kinds}` on {when}, "
         f"commit {commit}, "
         f"{os.cpu_count()} cores ({platform.machine()}), {wall_s / 60:.0f} minutes.  Each "
         f"input had {fuzzing.SOFT_TIMEOUT_S:.0f} s (the worker's alarm) and "
@@ -213,6 +213,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--loop-every", type=int, default=200,
                     help="one shader input in this many is a valid shader with a loop at the "
                          "int32 limits, rendered through OpenCL (0: none)")
+    ap.add_argument("--kinds", default=",".join(KINDS),
+                    help="comma-separated kinds the inputs cycle through (default: %(default)s; "
+                         "also scene+lights)")
     ap.add_argument("--start", type=int, default=0, help="first input index (to split runs)")
     ap.add_argument("--commit", help="the commit to name in the report (default: this tree's)")
     ap.add_argument("--recheck", action="store_true",
@@ -226,8 +229,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                        encoding="utf-8")
         print(f"wrote {out}", file=sys.stderr)
         return 0
+    kinds = tuple(k for k in args.kinds.split(",") if k)
+    unknown = [k for k in kinds if k not in fuzzing.GENERATORS]
+    if unknown or not kinds:
+        ap.error(f"--kinds: unknown kind {unknown[0] if unknown else '(none)'}; "
+                 f"kinds: {', '.join(sorted(fuzzing.GENERATORS))}")
     cases = plan(args.start + args.count, args.seed, args.opencl_every, args.proc_every,
-                 args.loop_every)
+                 args.loop_every, kinds)
     cases = cases[args.start:]
     bugs = Path(args.bugs).resolve()
     bugs.mkdir(parents=True, exist_ok=True)
