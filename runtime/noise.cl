@@ -19,6 +19,7 @@
 #define BSL_SEED_CELL3 0x9B05688Cu
 #define BSL_SEED_HASH1 0x9E3779B9u
 #define BSL_SEED_HASH2 0x1F83D9ABu
+#define BSL_SEED_HASH3 0x5BE0CD19u
 
 #define BSL_NOISE_DEFS(SFX, F, I, U, AS_U, AS_I, CVT_F, CVT_I)                            \
 U bsl_lowbias32_##SFX(U h)                                                                \
@@ -128,6 +129,13 @@ F bsl_hash1_##SFX(I i)                                                          
 F bsl_hash2_##SFX(I i, I j)                                                               \
 {                                                                                         \
     U hj = bsl_lowbias32_##SFX(AS_U(j) + BSL_SEED_HASH2);                                 \
+    return bsl_hash_unit_##SFX(bsl_lowbias32_##SFX(AS_U(i) + hj));                        \
+}                                                                                         \
+                                                                                          \
+F bsl_hash3_##SFX(I i, I j, I k)                                                          \
+{                                                                                         \
+    U hk = bsl_lowbias32_##SFX(AS_U(k) + BSL_SEED_HASH3);                                 \
+    U hj = bsl_lowbias32_##SFX(AS_U(j) + hk);                                             \
     return bsl_hash_unit_##SFX(bsl_lowbias32_##SFX(AS_U(i) + hj));                        \
 }
 

@@ -158,6 +158,7 @@ def _builtin_cases() -> list[Case]:
         Case("cellnoise(vector(1.2, 2.7, -0.5)) - cellnoise(vector(1.9, 2.1, -0.1))", 0.0, F),
         Case("hash(7) >= 0.0 && hash(7) < 1.0", 1, B),
         Case("hash(3, 4) >= 0.0 && hash(3, 4) < 1.0", 1, B),
+        Case("hash(3, 4, 5) >= 0.0 && hash(3, 4, 5) < 1.0 && hash(3, 4, 5) != hash(3, 4, 6)", 1, B),
         Case('spline("linear", 0.25, 0, 1, 3, 4)', 1.5, F),
         Case('spline("linear", 0.75, 0, 1, 3, 7, 9)', 5.0, F),
         Case('spline("linear", 2.0, 0, 1, 3, 7, 9)', 7.0, F),

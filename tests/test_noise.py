@@ -53,6 +53,9 @@ def test_hashes_by_hand() -> None:
         for j in (0, 1, -5):
             want = unit_py(lowbias_py(i + lowbias_py(j + nz.SEED_HASH2)))
             assert nz.hash2(i, j) == want
+            for k in (0, 3, -9):
+                want3 = unit_py(lowbias_py(i + lowbias_py(j + lowbias_py(k + nz.SEED_HASH3))))
+                assert nz.hash3(i, j, k) == want3
     # ints wrap modulo 2**32, like uint arithmetic on the device
     assert nz.hash1(2**32 + 5) == nz.hash1(5)
     h = nz.hash1(np.arange(100000))
@@ -139,8 +142,8 @@ def test_3d_supremum_constant() -> None:
 NOISE_BODY = ("n1 = bsl_noise1_$sfx(x); s1 = bsl_snoise1_$sfx(x); n3 = bsl_noise3_$sfx(x, y, z); "
               "s3 = bsl_snoise3_$sfx(x, y, z); c1 = bsl_cellnoise1_$sfx(x); "
               "c3 = bsl_cellnoise3_$sfx(x, y, z); h1 = bsl_hash1_$sfx(i); "
-              "h2 = bsl_hash2_$sfx(i, j);")
-NOISE_OUTS = ["n1", "s1", "n3", "s3", "c1", "c3", "h1", "h2"]
+              "h2 = bsl_hash2_$sfx(i, j); h3 = bsl_hash3_$sfx(j, i, j + 7);")
+NOISE_OUTS = ["n1", "s1", "n3", "s3", "c1", "c3", "h1", "h2", "h3"]
 
 
 def _inputs(n: int) -> dict[str, np.ndarray]:
@@ -162,7 +165,7 @@ def _reference(a: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     x, y, z, i, j = (a[k].astype(np.float64) if a[k].dtype.kind == "f" else a[k] for k in "xyzij")
     return {"n1": nz.noise1(x), "s1": nz.snoise1(x), "n3": nz.noise3(x, y, z),
             "s3": nz.snoise3(x, y, z), "c1": nz.cellnoise1(x), "c3": nz.cellnoise3(x, y, z),
-            "h1": nz.hash1(i), "h2": nz.hash2(i, j)}
+            "h1": nz.hash1(i), "h2": nz.hash2(i, j), "h3": nz.hash3(j, i, j + 7)}
 
 
 @pytest.mark.parametrize("lanes,form", [(1, "v"), (1, "s"), (4, "v"), (16, "v"), (16, "s")])
@@ -172,7 +175,7 @@ def test_opencl_matches_numpy(lanes: int, form: str) -> None:
     ref = _reference(a)
     for name in ("n1", "s1", "n3", "s3"):
         assert np.abs(got[name] - ref[name]).max() <= 1e-5, name
-    for name in ("c1", "c3", "h1", "h2"):
+    for name in ("c1", "c3", "h1", "h2", "h3"):
         assert np.array_equal(got[name], ref[name]), name
 
 

@@ -171,6 +171,8 @@ _add("hash", F, (I,), _noise.hash1, "bsl_hash1", runtime="noise.cl",
      help="random number in [0, 1) from an int (e.g. beamID)")
 _add("hash", F, (I, I), _noise.hash2, "bsl_hash2", runtime="noise.cl",
      help="random number in [0, 1) from two ints")
+_add("hash", F, (I, I, I), _noise.hash3, "bsl_hash3", runtime="noise.cl",
+     help="random number in [0, 1) from three ints")
 
 # Lookups whose first argument names a scene resource (``resource``): the interpreter
 # passes ``impl`` the texture the name is bound to; the code generator reads the name from

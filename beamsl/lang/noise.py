@@ -26,6 +26,7 @@ SEED_CELL1 = 0x510E527F
 SEED_CELL3 = 0x9B05688C
 SEED_HASH1 = 0x9E3779B9
 SEED_HASH2 = 0x1F83D9AB
+SEED_HASH3 = 0x5BE0CD19
 
 # |snoise| bounds before scaling: 1D gradients are +-1..+-8 (max 4 at a cell centre);
 # 3D improved-Perlin gradients give sup 1.0363538112 at f ~ (0.3553, 0.4815, 0.5).
@@ -175,3 +176,9 @@ def hash2(i: ArrayLike, j: ArrayLike) -> np.ndarray:
     """A float in [0, 1) from two ints: a second, independent stream per ``j``."""
     i, j = np.broadcast_arrays(_u32(i), _u32(j))
     return _unit(lowbias32(_add(i, lowbias32(_add(j, SEED_HASH2)))))
+
+
+def hash3(i: ArrayLike, j: ArrayLike, k: ArrayLike) -> np.ndarray:
+    """A float in [0, 1) from three ints (a generator's stream, particle and seed)."""
+    i, j, k = np.broadcast_arrays(_u32(i), _u32(j), _u32(k))
+    return _unit(lowbias32(_add(i, lowbias32(_add(j, lowbias32(_add(k, SEED_HASH3)))))))
