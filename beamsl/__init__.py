@@ -16,6 +16,7 @@ from __future__ import annotations
 from .base.diagnostics import BeamslError, CompileError, Diagnostic
 from .base.inputs import FileAccess
 from .compiler.shader import ParamInfo, Shader, compile
+from .generation.procedural import generate
 from .io.scene import Scene, load_scene
 from .renderer.beams import Beams, load_beams, save_beams
 from .renderer.camera import Camera
@@ -26,4 +27,4 @@ __version__ = "0.1.0"
 
 __all__ = ["Beams", "BeamslError", "Camera", "CompileError", "Diagnostic", "FileAccess",
            "Medium", "ParamInfo", "RenderOptions", "RenderResult", "Scene", "Shader",
-           "compile", "load_beams", "load_scene", "render", "save_beams"]
+           "compile", "generate", "load_beams", "load_scene", "render", "save_beams"]

@@ -211,7 +211,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
-    print(f"shader {info['name']} ({info['file']})")
+    print(f"{info['kind']} {info['name']} ({info['file']})")
     for title, items in (("parameters", info["parameters"]), ("attributes", info["attributes"])):
         print(f"  {title}:" + ("" if items else " none"))
         for p in items:
@@ -219,8 +219,10 @@ def cmd_info(args: argparse.Namespace) -> int:
             meta = {k: v for k, v in p["metadata"].items() if k != "interactive"}
             print(f"    {p['type']} {p['name']} = {p['default']!r}{flags}"
                   + (f"  {meta}" if meta else ""))
+    kept = ("physically-based", info["outputs_physical"]) if "outputs_physical" in info \
+        else ("default", info["outputs_default"])
     print(f"  defines: {', '.join(info['outputs_defined']) or 'nothing'}"
-          f"; physically-based: {', '.join(info['outputs_physical']) or 'nothing'}")
+          f"; {kept[0]}: {', '.join(kept[1]) or 'nothing'}")
     textures = info["textures"] + [f"parameter {p}" for p in info["texture_params"]]
     print(f"  textures: {', '.join(textures) or 'none'}")
     print(f"  builtins: {', '.join(info['builtins']) or 'none'}")
@@ -234,6 +236,10 @@ def cmd_compile(args: argparse.Namespace) -> int:
     from .renderer.bind import RenderOptions, render_passes, resolve_params, specialisation
     sh = _compile(args, args.file)
     _print_diags(sh.diagnostics, sh.sources, False)
+    generator = sh.result.kind.runner == "generate"
+    if generator and args.scene:
+        raise BeamslError("--scene gives a render shader's parameters; a generator's come "
+                          "from --param", args.file)
     spec = None
     passes = PASSES
     if not args.opt0:  # what the renderer would build (for any scene, without one)
@@ -250,13 +256,15 @@ def cmd_compile(args: argparse.Namespace) -> int:
             except BeamslError as exc:
                 raise BeamslError(f"{exc.message} (from --param)", args.file) from None
         spec = specialisation(sh, values, medium, options)
-        passes = render_passes(options)
+        passes = PASSES if generator else render_passes(options)
     if args.emit == "ast":
         text = program_text(sh.program, typed=False)
     elif args.emit == "ir":
         text = program_text(sh.program, typed=True)
     elif args.emit == "opt-ir":
         text = body_text(sh.optimised_body(spec, passes))
+    elif generator:
+        text = sh.generator_kernel(spec, passes).source
     else:
         text = sh.kernel(spec, lanes=args.lanes, passes=passes).source
     if args.output:

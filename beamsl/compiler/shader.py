@@ -18,6 +18,7 @@ from ..lang.check import CheckResult, check
 from ..lang.fold import FoldError, fold, python_value
 from ..lang.shader_kinds import SHADER_KINDS, ShaderKind
 from ..lang.types import Type
+from .generator_kernel import GeneratorSource, generator_source
 from .opencl_kernel import KernelSource, kernel_source
 from .optimise import PASSES, Specialisation, optimise
 
@@ -48,6 +49,7 @@ class Shader:
     diagnostics: list[Diagnostic]
     source_hash: str
     _kernels: dict[str, KernelSource] = field(default_factory=dict, repr=False)
+    _generators: dict[str, GeneratorSource] = field(default_factory=dict, repr=False)
 
     @property
     def name(self) -> str:
@@ -104,10 +106,14 @@ class Shader:
             "parameters": [p.to_dict() for p in self.params if not p.attribute],
             "attributes": [p.to_dict() for p in self.params if p.attribute],
             "outputs_defined": sorted(written),
-            # the result's outputs that keep their physically-based default
-            "outputs_physical": sorted(o.name for o in kind.outputs if o.default_fn is not None
-                                       and o.name in kind.result_outputs(written)
-                                       and o.name not in written),
+            # the result's outputs that keep their physically-based default (a generator's:
+            # every output that keeps its default)
+            **({"outputs_physical": sorted(
+                o.name for o in kind.outputs if o.default_fn is not None
+                and o.name in kind.result_outputs(written) and o.name not in written)}
+               if kind.runner == "render" else {"outputs_default": sorted(
+                   o.name for o in kind.outputs if o.default_fn is not None
+                   and o.name not in written)}),
             **({f"writes_{kind.override}": r.writes_override} if kind.override else {}),
             "textures": list(r.textures),
             "texture_params": self.texture_params,
@@ -137,6 +143,20 @@ class Shader:
                                kernel_model=kernel_model, hoist="hoist" in passes)
             self._kernels[key] = ks
         return ks
+
+
+    def generator_kernel(self, spec: Specialisation | None,
+                         passes: tuple[str, ...] = PASSES) -> GeneratorSource:
+        """Generated OpenCL for this generator shader under ``spec``; cached by content."""
+        key = hashlib.sha256(repr(("generate", self.source_hash, _spec_key(spec), passes)
+                                  ).encode()).hexdigest()
+        gs = self._generators.get(key)
+        if gs is None:
+            body = self.optimised_body(spec, passes + (() if "inline" in passes else
+                                                       ("inline",)))
+            gs = generator_source(body, self.decl, self.result.kind)
+            self._generators[key] = gs
+        return gs
 
 
 def _spec_key(spec: Specialisation | None) -> Any:

@@ -239,6 +239,14 @@ class Checker:
             self._metadata(p, t)
             kind = "attribute" if p.is_attribute else "param"
             rate = Rate.BEAM if p.is_attribute else Rate.SCENE
+            if p.is_attribute and self.kind.attributes == "write":
+                # the shader computes it per beam, as it does its outputs
+                kind, rate = "output", Rate.SAMPLE
+                clash = gscope.names.get(p.name)
+                if clash is not None:
+                    self.sink.error("E109", f"attribute '{p.name}' has the name of the "
+                                    f"{self.kind.name}'s {clash.kind} '{p.name}'", p.span)
+                    continue
             p.symbol = A.Symbol(p.name, t, kind, rate, p.span, p)
             self._declare(p.symbol, pscope)
         self.scope = self.root
@@ -293,7 +301,8 @@ class Checker:
         self.call_graph["<shader>"] = set(self.ctx.calls)
         self.bodies["<shader>"] = self.ctx
         for p in sh.params:
-            if p.symbol is not None and id(p.symbol) not in self.used_symbols:
+            if p.symbol is not None and id(p.symbol) not in self.used_symbols \
+                    and p.symbol.kind != "output":  # a generator's attribute: an output
                 self.sink.warning("W002", f"shader parameter '{p.name}' is never used", p.span)
         if self.kind.overridden(sh.outputs_written):
             others = sorted(sh.outputs_written & set(self.kind.factors))
@@ -307,6 +316,10 @@ class Checker:
     def _lower_outputs(self, sh: A.ShaderDecl, scope: Scope) -> None:
         """Give each output its physically-based value unless the body defines it first."""
         inits: list[A.Stmt] = []
+        if self.kind.attributes == "write":
+            for p in sh.params:
+                if p.is_attribute and p.symbol is not None and p.symbol.kind == "output":
+                    inits.append(self._init_stmt(p.name, p.default, scope))
         for o in self.kind.outputs:
             if o.default_fn is None:
                 if o.name in sh.outputs_written:

@@ -20,7 +20,7 @@ from . import ast as A
 from . import semantics as sem
 from .fold import Evaluator, fold
 from .ops import BINARY
-from .shader_kinds import SHADER_KINDS
+from .shader_kinds import SHADER_KINDS, OutputVar
 from .types import Type
 
 
@@ -63,6 +63,10 @@ class Interpreter:
         assert self.shader is not None
         self.kind = SHADER_KINDS[self.shader.kind]
         self.textures = dict(textures or {})
+        # a generator's attributes, which it computes like outputs
+        self.attribute_outputs = [OutputVar(p.name, p.symbol.type, "", None)
+                                  for p in self.shader.params
+                                  if p.symbol is not None and p.symbol.kind == "output"]
         self.param_values: dict[int, Any] = {}
         given = dict(params or {})
         for p in self.shader.params:
@@ -78,15 +82,16 @@ class Interpreter:
         """Run the shader body for ``n`` samples.
 
         ``env`` maps global names and attribute names to values (arrays of length n or
-        broadcastable; triples as (3, n) or (3, 1)).  Returns every output as a (3, n)
-        array (scalars (n,)) plus ``"contribution"``, the result: the product of the kind's
-        ``result_outputs`` (radiance if written, else ft*fb*fe*ff).
+        broadcastable; triples as (3, n) or (3, 1)).  Returns every output (and a generator's
+        attributes) as a (3, n) array (scalars (n,)), plus ``"contribution"``, the result:
+        the product of the kind's ``result_outputs`` (radiance if written, else ft*fb*fe*ff),
+        where the kind has one.
         """
         self.env = env
         self.n = n
         frame = Frame()
         sh = self.shader
-        outputs = self.kind.outputs
+        outputs = [*self.kind.outputs, *self.attribute_outputs]
         for o in outputs:
             frame.values[("out", o.name)] = _zero(o.type)  # type: ignore[index]
         try:

@@ -3,7 +3,8 @@ with their defaults), how its outputs combine into its result, and what runs it.
 
 A kind is one entry of ``SHADER_KINDS``, read by the parser (its keyword), the checker,
 the optimiser, the interpreter, the kernel template, ``beamslc info`` and ``--debugnan``;
-a new kind of shader (beam generators) is a new entry, not a change to those stages.
+the second kind, ``generator`` (run once per particle to make beams), is an entry like the
+first, not a change to those stages.
 """
 from __future__ import annotations
 
@@ -40,8 +41,14 @@ class ShaderKind:
     globals: tuple[GlobalVar, ...]
     outputs: tuple[OutputVar, ...]
     # what runs it: "render", the render kernel (once per pixel x beam sample, the result
-    # summed into the pixel; compiler/opencl_kernel.py) and the interpreter renderer
+    # summed into the pixel; compiler/opencl_kernel.py) and the interpreter renderer;
+    # "generate", the generator kernel (once per particle, its outputs one beam or chain
+    # vertex; compiler/generator_kernel.py) and the interpreter generator
     runner: str = "render"
+    # what ``attribute`` parameters are: "read", per-beam values the shader reads from the
+    # beams; "write", per-beam values the shader computes (its default: the declared one),
+    # which become the beams' attributes of that name for the render shader to read
+    attributes: str = "read"
     factors: tuple[str, ...] = field(default=())
     override: str | None = None
     prelude: tuple[str, ...] = field(default=())  # stdlib files always included
@@ -112,11 +119,45 @@ BEAM_OUTPUTS: tuple[OutputVar, ...] = (
               "the whole per-beam contribution; when written, replaces ft*fb*fe*ff", None),
 )
 
+PARTICLE_GLOBALS: tuple[GlobalVar, ...] = (
+    GlobalVar("particle", I, S, "the particle's index, 0 .. count-1 (its beam's beamID)"),
+    GlobalVar("vertex", I, S, "the vertex's index along the particle's chain, 0 .. vertices-1 "
+              "(0 for straight beams)"),
+    GlobalVar("P", VEC, S, "the emitter's position for the particle"),
+    GlobalVar("N", VEC, S, "the emitter's unit direction there: surface normal, curve "
+              "tangent, or the point's normal ((0, 0, 1) when it has none)"),
+    GlobalVar("s", F, S, "curves: arc-length fraction along the curve, 0..1; otherwise "
+              "particle / (count - 1)"),
+    GlobalVar("element", I, S, "the index of the emitter's curve, triangle or point"),
+    GlobalVar("width", F, S, "the emitter file's width there (0 where it gives none)"),
+    GlobalVar("Cd", COL, S, "the emitter file's colour there (1 where it gives none)"),
+    GlobalVar("count", I, C, "number of particles"),
+    GlobalVar("vertices", I, C, "vertices per chain (1: each particle is a straight beam)"),
+    GlobalVar("seed", I, C, "the generator's seed"),
+    GlobalVar("time", F, C, "scene time in seconds"),
+    GlobalVar("frame", F, C, "scene frame number"),
+    GlobalVar("sigma_s", COL, C, "medium scattering coefficient"),
+    GlobalVar("sigma_a", COL, C, "medium absorption coefficient"),
+    GlobalVar("sigma_t", COL, C, "medium extinction coefficient, sigma_s + sigma_a"),
+)
+
+PARTICLE_OUTPUTS: tuple[OutputVar, ...] = (
+    OutputVar("start", VEC, "the beam's start (chains: the vertex's position)", "gen_start"),
+    OutputVar("dir", VEC, "the beam's direction (normalised; straight beams only)", "gen_dir"),
+    OutputVar("length", F, "the beam's length (straight beams only)", "gen_length"),
+    OutputVar("radius", F, "the beam's radius (chains: at the vertex)", "gen_radius"),
+    OutputVar("power", COL, "the beam's RGB power (chains: at the vertex)", "gen_power"),
+    OutputVar("drop", Type.BOOL, "true: no beam for this particle (chains: the chain ends "
+              "before this vertex)", None),
+)
+
 SHADER_KINDS: dict[str, ShaderKind] = {
     "shader": ShaderKind("shader", BEAM_GLOBALS, BEAM_OUTPUTS, runner="render",
                          factors=("ft", "fb", "fe", "ff"), override="radiance",
                          prelude=("physical.bsl",),
                          fused_defaults=((("fb", "fe"), "physical_transmittance"),)),
+    "generator": ShaderKind("generator", PARTICLE_GLOBALS, PARTICLE_OUTPUTS, runner="generate",
+                            attributes="write", prelude=("generator.bsl",)),
 }
 
 # Named integer constants every shader may use (enumerations of scene choices).

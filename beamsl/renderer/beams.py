@@ -116,7 +116,9 @@ def _attributes(attrs: dict[str, Any] | None, prefix: str, n: int, what: str) ->
     for name, value in (attrs or {}).items():
         if not isinstance(name, str) or not _NAME.match(name):
             raise BeamslError(f"attribute name {name!r} is not an identifier")
-        arr = _shaped(value, prefix + name, n, None, scalar=True)
+        arr = _floats(value, prefix + name)
+        if arr.shape != (n, 3):  # (N, 3): a colour or vector attribute
+            arr = _shaped(value, prefix + name, n, None, scalar=True)
         _check_finite(arr, prefix + name, what)
         out[name] = arr
     return out
@@ -254,7 +256,8 @@ class Beams:
 
     ``radius`` may be one number, ``power`` (N,) grey; ``direction`` is normalised;
     ``beam_id`` defaults to ``arange(N)`` (curves without ids continue from N).
-    ``attributes`` are per-beam float arrays by name; straight and curved beams, when both
+    ``attributes`` are per-beam float arrays by name, (N,) or (N, 3) for colour and vector
+    attributes; straight and curved beams, when both
     are present, must carry the same attribute names.
     """
 

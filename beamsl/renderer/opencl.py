@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
+from collections import OrderedDict
 from typing import Any, Mapping
 
 import numpy as np
@@ -20,7 +21,10 @@ from .progress import Progress
 from .texture import TextureSet
 
 _CONTEXTS: dict[str, Any] = {}
-_PROGRAMS: dict[str, Any] = {}
+# built programs by source and device, least recently used first: an editing session or a
+# farm worker builds a new one for every shader edit, so the cache keeps only the latest
+_PROGRAMS: "OrderedDict[str, Any]" = OrderedDict()
+MAX_PROGRAMS = 32
 BUILD_OPTIONS: list[str] = []
 SLICE_S = 0.5  # seconds of rendering per kernel launch (the longest wait for Ctrl-C)
 
@@ -98,13 +102,17 @@ def build_program(ctx: Any, source: str) -> Any:
     key = hashlib.sha256((source + repr(options) + repr(ctx.devices[0].name)).encode()
                          ).hexdigest()
     prg = _PROGRAMS.get(key)
-    if prg is None:
+    if prg is not None:
+        _PROGRAMS.move_to_end(key)
+    else:
         try:
             prg = cl.Program(ctx, source).build(options=options)
         except cl.RuntimeError as exc:
             raise BeamslError(f"OpenCL build failed (a beamsl bug; please report it):\n{exc}") \
                 from None
         _PROGRAMS[key] = prg
+        while len(_PROGRAMS) > MAX_PROGRAMS:
+            _PROGRAMS.popitem(last=False)
     return prg
 
 
@@ -168,7 +176,7 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     beams_dev = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=beam_buf)
     ids_dev = _upload(ctx, ids)
     cam_pos = [np.float32(x) for x in camera.position]
-    extra = _shader_args(ctx, ks, binding)
+    extra = shader_args(ctx, ks, binding)
     queue_prepass(prg, queue, ks, beams_dev, ids_dev, len(seg.radius), cam_pos, extra)
     args: list[Any] = [out_buf, np.int32(W), np.int32(H), np.int32(tiles_x), np.int32(0),
                        _upload(ctx, offsets), _upload(ctx, items), beams_dev, ids_dev,
@@ -259,9 +267,12 @@ def _upload(ctx: Any, a: np.ndarray) -> Any:
     return cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
 
 
-def _shader_args(ctx: Any, ks: KernelSource, binding: Binding) -> list[Any]:
-    """The kernel arguments the shader itself needs, shared by the render kernel and the
-    pre-pass: its textures' texels and table, then its scalar (interactive) values."""
+def shader_args(ctx: Any, ks: Any, binding: Binding,
+                scene: Mapping[str, Any] | None = None) -> list[Any]:
+    """The kernel arguments the shader itself needs, shared by the render kernel, the
+    pre-pass and the generator kernel (``ks``: its KernelSource or GeneratorSource): its
+    textures' texels and table, then its scalar (interactive) values, the scene's taken
+    from ``scene`` (default: the binding's)."""
     extra: list[Any] = []
     if ks.iface.textures:
         tset = TextureSet()
@@ -271,7 +282,7 @@ def _shader_args(ctx: Any, ks: KernelSource, binding: Binding) -> list[Any]:
         table = tset.table
         extra += [_upload(ctx, tset.texels.astype(np.float32)), _upload(ctx, table[:, 0].copy()),
                   _upload(ctx, table[:, 1].copy()), _upload(ctx, table[:, 2].copy())]
-    scene = binding.scene
+    scene = binding.scene if scene is None else scene
     for ct, name, key in ks.iface.scalar_args:
         extra.append(_scalar(key, binding.values, scene, ct))
     return extra
