@@ -32,6 +32,7 @@ from ..renderer.medium import Medium
 from ..renderer.render import render
 from ..renderer.texture import load_texture
 from .scene_schema import (LIGHT, LIGHTS_GENERATOR, MAX_LIST, OCCLUDER, SCENE_SCHEMA,
+                           SHADER_GENERATOR,
                            SPOT_GENERATOR, describe, validator)
 
 MAX_NESTING = 32       # levels of objects and lists; the schema needs at most 4
@@ -45,7 +46,8 @@ _KEYS: dict[str, Collection[str]] = {
     "medium": _PROPS["medium"]["properties"],
     "medium.target": _PROPS["medium"]["properties"]["target"]["properties"],
     "render": _PROPS["render"]["properties"],
-    "beams": {**SPOT_GENERATOR["properties"], **LIGHTS_GENERATOR["properties"]},
+    "beams": {**SPOT_GENERATOR["properties"], **LIGHTS_GENERATOR["properties"],
+              **SHADER_GENERATOR["properties"]},
     "lights": {k for b in LIGHT["allOf"] for k in b["then"]["properties"]},
     "occluders": {k for b in OCCLUDER["allOf"] for k in b["then"]["properties"]},
 }
@@ -423,8 +425,10 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
     camera = _camera(d["camera"], original.get("camera", {}), base, access, where, overridden)
     medium, power_scale = _medium(d.get("medium", {}), where)
     bounds = d.get("medium", {}).get("bounds")
+    render_keys = d.get("render", {})
     world = _World(medium, bounds, _lights(d.get("lights", []), bounds, where),
-                   _occluders(d.get("occluders", []), base, access, where))
+                   _occluders(d.get("occluders", []), base, access, where),
+                   float(render_keys.get("time", 0.0)), render_keys.get("frame"))
     _check_beam_memory(d["beams"], where)
     beams = _beams(d["beams"], "beams", base, access, where, world)
     if power_scale is not None:
@@ -497,7 +501,7 @@ def _medium(m: dict[str, Any], where: str) -> tuple[Medium, np.ndarray | None]:
 def _check_beam_memory(spec: Any, where: str) -> None:
     """All generators' beams together must fit (each is checked alone as it runs too)."""
     parts = spec if isinstance(spec, list) else [spec]
-    total = sum(int(s["count"]) for s in parts if isinstance(s, dict))
+    total = sum(int(s.get("count", 0)) for s in parts if isinstance(s, dict))
     if len(parts) > 1:
         check_allocation(total * BYTES_PER_BEAM, f"beams: {total} generated beams in all",
                          where)
@@ -512,6 +516,8 @@ class _World:
     bounds: Any
     lights: list[Light]
     occluders: Occluders | None
+    time: float = 0.0
+    frame: float | None = None  # as the scene gives it (USD files are read at that frame)
 
 
 _LIGHT_KEYS = {"point": ("position", "intensity", "group"),
@@ -589,6 +595,8 @@ def _beams(spec: Any, key: str, base: Path, access: FileAccess, where: str,
                               where) from None
     if spec["generator"] == "lights":
         return _traced_beams(spec, key, where, world)
+    if spec["generator"] == "shader":
+        return _shader_beams(spec, key, base, access, where, world)
     from ..generation.spot import spot_light_beams
     bounds = spec.get("bounds")
     with _at(key, where):
@@ -600,6 +608,57 @@ def _beams(spec: Any, key: str, base: Path, access: FileAccess, where: str,
                                  max_length=spec.get("max_length"),
                                  seed=int(spec.get("seed", 0)), where=where)
     return beams if world.occluders is None else clip_beams(beams, world.occluders)
+
+
+def _shader_beams(spec: dict[str, Any], key: str, base: Path, access: FileAccess, where: str,
+                  world: _World) -> Beams:
+    from ..generation.emitters import CurveEmitter, PointEmitter, emitter_from_spec
+    from ..generation.procedural import generate
+    shader = compile(_file(spec["shader"], _join(key, "shader"), base, access, where),
+                     access=access)
+    if shader.decl.kind != "generator":
+        raise BeamslError(f"{_join(key, 'shader')}: '{shader.name}' is a {shader.decl.kind}, "
+                          "not a generator (generator NAME(...) { ... })", where)
+    ekey = _join(key, "emitter")
+    try:
+        emitter = emitter_from_spec(spec["emitter"], base, access, ekey, time_code=world.frame)
+    except BeamslError as exc:
+        if exc.where is None or not exc.where.startswith(ekey):
+            raise  # from a file the emitter names: that file's line or prim
+        msg = re.sub(r"^'[A-Za-z_]\w*' ", "", exc.message) if exc.where != ekey \
+            else exc.message
+        raise BeamslError(f"{exc.where}: {msg}", where) from None
+    vertices, seed = int(spec.get("vertices", 1)), int(spec.get("seed", 0))
+    along = bool(spec.get("along_curves", False))
+    if along:
+        if not isinstance(emitter, CurveEmitter):
+            raise BeamslError(f"{_join(key, 'along_curves')}: needs a curves emitter", where)
+        if "count" in spec:
+            raise BeamslError(f"{_join(key, 'count')}: with along_curves there is one chain "
+                              f"per curve ({len(emitter)}); leave 'count' out", where)
+        if vertices < 2:
+            raise BeamslError(f"{_join(key, 'vertices')}: a chain along a curve needs >= 2 "
+                              "vertices", where)
+        with _at(ekey, where, components=(ekey,)):
+            particles = emitter.chain_particles(vertices)
+    else:
+        if "count" not in spec and not isinstance(emitter, PointEmitter):
+            raise BeamslError(f"{key}: a {spec['emitter']['type']} emitter needs 'count'",
+                              where)
+        count = int(spec.get("count", len(emitter)))
+        check_allocation(count * vertices * BYTES_PER_BEAM,
+                         f"{_join(key, 'count')}: {count} x {vertices} generator items", where)
+        with _at(ekey, where, components=(ekey,)):
+            particles = emitter.emit(count, seed=seed, sampler=spec.get("sampler", "sobol"))
+    frame = 0.0 if world.frame is None else float(world.frame)
+    try:
+        return generate(shader, particles, vertices=vertices, seed=seed,
+                        params=spec.get("params", {}), medium=world.medium, time=world.time,
+                        frame=frame, per_vertex=along, access=access, base_dir=base)
+    except BeamslError as exc:
+        if exc.message.startswith("params."):
+            raise BeamslError(f"{key}.{exc.message}", where) from None
+        raise
 
 
 def _traced_beams(spec: dict[str, Any], key: str, where: str, world: _World) -> Beams:

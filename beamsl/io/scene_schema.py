@@ -188,6 +188,40 @@ LIGHTS_GENERATOR: dict[str, Any] = {
         "seed": _integer(0, MAX_SEED, "seed of emission and tracing", default=0),
     },
 }
+PARAMS: dict[str, Any] = {
+    "type": "object", "propertyNames": {"pattern": IDENT},
+    "additionalProperties": {
+        "anyOf": [FINITE, {"type": "boolean"},
+                  {"type": "string", "format": "text", "maxLength": MAX_TEXT},
+                  {"type": "array", "items": FINITE, "minItems": 1, "maxItems": 3}],
+        "title": "a number, true or false, a string, or a list of 1 to 3 numbers",
+        "description": "a shader parameter's value (checked against its type)"},
+    "description": "shader parameter values"}
+SHADER_GENERATOR: dict[str, Any] = {
+    "type": "object",
+    "required": ["generator", "shader", "emitter"],
+    "additionalProperties": False,
+    "properties": {
+        "generator": {"enum": ["shader"]},
+        "shader": _path("the generator shader's `.bsl` file (`generator NAME(...) { }`)"),
+        "emitter": {"type": "object", "title": "an emitter object",
+                    "description": "where particles start: `{\"type\": \"points\" | "
+                    "\"curves\" | \"mesh\", ...}` with inline data or a `file` (OBJ, USD, "
+                    "JSON, CSV; docs/generators.md)"},
+        "count": _integer(0, MAX_BEAMS, "particles (default: one per point of a points "
+                          "emitter; with `along_curves`, one per curve and not given)"),
+        "vertices": _integer(1, 65536, "vertices per particle: above 1, each particle is a "
+                             "chain that becomes a curved beam", default=1),
+        "along_curves": {"type": "boolean", "default": False,
+                         "description": "with a curves emitter: one chain per curve, its "
+                         "`vertices` spread evenly along it by arc length"},
+        "seed": _integer(-2 ** 31, 2 ** 31 - 1, "the generator's `seed` (its `rand`) and "
+                         "the emitter's sampling", default=0),
+        "sampler": {"enum": ["sobol", "random"], "default": "sobol",
+                    "description": "the emitter's samples on curves and meshes"},
+        "params": PARAMS,
+    },
+}
 BEAM_SOURCE: dict[str, Any] = {
     "type": ["string", "object"],
     "title": "a beam file name or a generator object",
@@ -195,16 +229,20 @@ BEAM_SOURCE: dict[str, Any] = {
               {"if": {"type": "object"}, "then": {
                   "type": "object", "required": ["generator"],
                   "properties": {"generator": {
-                      "enum": ["spot", "lights"], "description": "which generator: `spot`, "
-                      "a hard-edged spot light's beams, uniform in solid angle within its "
-                      "cone; `lights`, photons from the scene's `lights` traced through the "
-                      "medium and off its `occluders`"}},
+                      "enum": ["spot", "lights", "shader"], "description": "which "
+                      "generator: `spot`, a hard-edged spot light's beams, uniform in solid "
+                      "angle within its cone; `lights`, photons from the scene's `lights` "
+                      "traced through the medium and off its `occluders`; `shader`, a "
+                      "generator shader run on an emitter's particles"}},
                   "allOf": [{"if": {"properties": {"generator": {"const": "spot"}},
                                     "required": ["generator"]},
                              "then": SPOT_GENERATOR},
                             {"if": {"properties": {"generator": {"const": "lights"}},
                                     "required": ["generator"]},
-                             "then": LIGHTS_GENERATOR}]}}],
+                             "then": LIGHTS_GENERATOR},
+                            {"if": {"properties": {"generator": {"const": "shader"}},
+                                    "required": ["generator"]},
+                             "then": SHADER_GENERATOR}]}}],
 }
 TEXTURE: dict[str, Any] = {
     "type": ["string", "object"],
@@ -239,15 +277,7 @@ SCENE_SCHEMA: dict[str, Any] = {
                       {"if": {"type": "array"},
                        "then": {"items": _path(""), "maxItems": MAX_LIST}}],
             "description": "folders searched by `#include`"},
-        "params": {
-            "type": "object", "propertyNames": {"pattern": IDENT},
-            "additionalProperties": {
-                "anyOf": [FINITE, {"type": "boolean"},
-                          {"type": "string", "format": "text", "maxLength": MAX_TEXT},
-                          {"type": "array", "items": FINITE, "minItems": 1, "maxItems": 3}],
-                "title": "a number, true or false, a string, or a list of 1 to 3 numbers",
-                "description": "a shader parameter's value (checked against its type)"},
-            "description": "shader parameter values"},
+        "params": PARAMS,
         "camera": {
             "type": "object", "additionalProperties": False,
             "description": "the pinhole camera",
