@@ -1,4 +1,5 @@
-"""Regenerates the examples' assets: the colour ramp texture and the spiral beam file.
+"""Regenerates the examples' assets: the colour ramp texture, the spiral beam file, the
+door crack's polylines (OBJ) and Figure 1's spiral and flower curves (USD).
 
     python examples/make_assets.py
 """
@@ -44,6 +45,74 @@ def spirals(n: int = 120, verts: int = 48, seed: int = 3) -> None:
     beamsl.save_beams(beamsl.Beams(curves=curves), HERE / "revival" / "spirals.npz")
 
 
+def door_crack() -> None:
+    """The crack around a door left ajar (its far side and its top and bottom) and a
+    keyhole, as an OBJ of polylines: one ``l`` record a curve, as Houdini writes them."""
+    x0, x1, y0, y1 = -0.6, 0.6, -1.5, 1.0
+    curves = [[(x1, y0, 0.0), (x1, y1, 0.0)],                        # the open side
+              [(x0, y1, 0.0), (0.0, y1, 0.0), (x1, y1, 0.0)],         # the top
+              [(x0, y0, 0.0), (x1, y0, 0.0)]]                        # under the door
+    a = np.linspace(0.0, 2.0 * np.pi, 25)
+    cx, cy, r = 0.42, -0.25, 0.035
+    curves.append([(cx + r * np.cos(t), cy + r * np.sin(t), 0.0) for t in a])  # keyhole
+    curves.append([(cx, cy - r, 0.0), (cx, cy - 3.2 * r, 0.0)])               # its slot
+    lines, v = ["# door crack and keyhole: written by examples/make_assets.py"], 0
+    for c in curves:
+        lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in c]
+        lines.append("l " + " ".join(str(v + i + 1) for i in range(len(c))))
+        v += len(c)
+    (HERE / "door_crack" / "crack.obj").write_text("\n".join(lines) + "\n")
+
+
+def figure1_curves(seed: int = 5) -> None:
+    """Spirals (cubic Catmull-Rom BasisCurves) and flowers (linear rose curves) around a
+    room's centre, as a USD layer with widths and displayColor, as from Houdini."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+    rng = np.random.default_rng(seed)
+    stage = Usd.Stage.CreateNew(str(HERE / "figure1" / "curves.usda"))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.Xform.Define(stage, "/room")
+
+    def define(name: str, kind: str, polys: list[np.ndarray], colors: list[tuple]) -> None:
+        c = UsdGeom.BasisCurves.Define(stage, f"/room/{name}")
+        c.CreateTypeAttr(kind)
+        if kind == "cubic":
+            c.CreateBasisAttr("catmullRom")
+        c.CreateCurveVertexCountsAttr(Vt.IntArray([len(p) for p in polys]))
+        pts = np.concatenate(polys)
+        c.CreatePointsAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in pts]))
+        t = np.concatenate([np.linspace(0, 1, len(p)) for p in polys])
+        c.CreateWidthsAttr(Vt.FloatArray([float(0.03 + 0.09 * x) for x in t]))
+        c.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+        col = c.CreateDisplayColorPrimvar(UsdGeom.Tokens.uniform)
+        col.Set(Vt.Vec3fArray([Gf.Vec3f(*c3) for c3 in colors]))
+
+    spirals, scol = [], []
+    for k in range(48):
+        # out of the chest (near the origin), spiralling up and out into the room
+        t = np.linspace(0, 1, 24)
+        phase = rng.uniform(0, 2 * np.pi)
+        ang = phase + 2 * np.pi * rng.uniform(0.6, 1.6) * t * rng.choice([-1, 1])
+        r = 0.1 + rng.uniform(2.0, 4.0) * t
+        y = 0.8 + t * rng.uniform(-1.2, 2.2) + 0.3 * np.sin(4 * t + phase)
+        spirals.append(np.stack([r * np.cos(ang), y, r * np.sin(ang) * 0.8 - 1.0], -1))
+        scol.append((1.0, 0.78, 0.45))
+    flowers, fcol = [], []
+    for k in range(9):
+        t = np.linspace(0, 2 * np.pi, 97)
+        petals = 5 + k % 3
+        rr = 0.6 * np.cos(petals * t / 2) ** 2 + 0.1
+        cx, cy = rng.uniform(-3.0, 3.0), rng.uniform(0.2, 2.6)
+        flowers.append(np.stack([cx + rr * np.cos(t), cy + rr * np.sin(t),
+                                 np.full_like(t, rng.uniform(-3.0, -1.0))], -1))
+        fcol.append((0.55, 0.7, 1.0))
+    define("spirals", "cubic", spirals, scol)
+    define("flowers", "linear", flowers, fcol)
+    stage.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
     ramp()
     spirals()
+    door_crack()
+    figure1_curves()

@@ -82,7 +82,8 @@ def _small(scene: beamsl.Scene, beams: int) -> beamsl.Scene:
     return scene
 
 
-@pytest.mark.parametrize("name", ["spot_fog", "figure4", "figure5", "revival"])
+@pytest.mark.parametrize("name", ["spot_fog", "figure4", "figure5", "revival", "door_crack",
+                                  "torch", "figure1"])
 def test_example_scenes_opencl_matches_interpreter(name: str) -> None:
     scene = _small(beamsl.load_scene(EXAMPLES / name / "scene.json"), 200)
     a = scene.render().image
