@@ -907,9 +907,12 @@ EXAMPLES = ("spot_fog", "figure4", "figure5", "revival")
 # scenes with lights, occluders and a medium box (the "scene+lights" kind: a kind of its
 # own, so the inputs of the others, and the long run's recorded ids, stay as they were)
 LIGHT_EXAMPLES = ("sphere_shadow", "lit_box")
+# scenes whose beams come from generator shaders on emitters (the "scene+generators" kind)
+GENERATOR_EXAMPLES = ("door_crack", "torch", "figure1")
 PATH_TRICKS = ["/dev/zero", "../../etc/passwd", "/etc/passwd", "a\nb", "*/", "d*/x", "",
                ".", "/", "\u00e9", "\ud800", "x" * 10000, "/proc/self/mem", "scene.json.",
-               "~/x", "\x00", "C:\\x", "ramp.png", "spirals.npz", "physical.bsl"]
+               "~/x", "\x00", "C:\\x", "ramp.png", "spirals.npz", "physical.bsl", "crack.obj",
+               "curves.usda"]
 _SENTINEL = "\x01FUZZ{}\x01"
 
 
@@ -1111,13 +1114,15 @@ def _copy_example(name: str, folder: Path, rng: random.Random) -> dict[str, Any]
     for f in sorted(src.iterdir()):
         if f.suffix == ".npz":
             (folder / f.name).write_bytes(_npz_bytes(_small_curves(rng.choice([1, 2, 3]))))
-        elif f.is_file() and f.suffix in (".bsl", ".png"):
+        elif f.is_file() and f.suffix in (".bsl", ".png", ".obj", ".usda"):
             shutil.copy(f, folder / f.name)
     doc = json.loads((src / "scene.json").read_text())
     doc["camera"]["width"], doc["camera"]["height"] = IMAGE_SIZE
-    if isinstance(doc["beams"], dict) and "count" in doc["beams"]:
-        doc["beams"]["count"] = rng.choice([1, 5, 12])
-        doc["beams"]["radius"] = max(doc["beams"]["radius"], 0.1)
+    for part in doc["beams"] if isinstance(doc["beams"], list) else [doc["beams"]]:
+        if isinstance(part, dict) and "count" in part:
+            part["count"] = rng.choice([1, 5, 12])
+            if "radius" in part:
+                part["radius"] = max(part["radius"], 0.1)
     doc["output"] = "out.exr"
     return doc
 
@@ -1575,6 +1580,8 @@ for _k in ("shader", "scene", "beams", "cli"):
 GENERATORS["cli+proc"] = cli_subprocess
 GENERATORS["shader+loop"] = lambda cid, folder: gen_shader(cid, folder, loop=True)
 GENERATORS["scene+lights"] = lambda cid, folder: gen_scene(cid, folder, examples=LIGHT_EXAMPLES)
+GENERATORS["scene+generators"] = lambda cid, folder: gen_scene(cid, folder,
+                                                               examples=GENERATOR_EXAMPLES)
 GENERATORS["scene+lights+cl"] = lambda cid, folder: gen_scene(cid, folder, examples=LIGHT_EXAMPLES,
                                                               opencl=True)
 
