@@ -49,12 +49,14 @@ vector perpendicular(vector n)
     return normalize(cross(n, a));
 }
 
-// Uniform on the unit sphere, from streams k and k + 1.
+// Uniform on the unit sphere, from streams k and k + 1.  sin from 1 - cos as (1 - c)(1 + c),
+// never 1 - c * c: that loses every digit in float32 near the poles.
 vector rand_sphere(int k)
 {
-    float c = 1.0 - 2.0 * rand(k);
+    float t = rand(k);
+    float c = 1.0 - 2.0 * t;
     float phi = TWO_PI * rand(k + 1);
-    float r = sqrt(max(0.0, 1.0 - c * c));
+    float r = 2.0 * sqrt(t * (1.0 - t));
     return vector(r * cos(phi), r * sin(phi), c);
 }
 
@@ -62,9 +64,11 @@ vector rand_sphere(int k)
 // streams k and k + 1.
 vector rand_cone(vector axis, float half_angle, int k)
 {
-    float c = 1.0 - rand(k) * (1.0 - cos(half_angle));
+    float h = sin(0.5 * half_angle);
+    float d = rand(k) * 2.0 * h * h;  // 1 - cos(theta), without cancellation
+    float c = 1.0 - d;
     float phi = TWO_PI * rand(k + 1);
-    float r = sqrt(max(0.0, 1.0 - c * c));
+    float r = sqrt(max(0.0, d * (2.0 - d)));
     vector t = perpendicular(axis);
     vector b = cross(axis, t);
     return r * cos(phi) * t + r * sin(phi) * b + c * axis;

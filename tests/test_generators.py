@@ -219,8 +219,8 @@ def test_cli_check_info_compile(tmp_path: Path) -> None:
     assert r.returncode == 0 and "__kernel void bsl_generate" in r.stdout
     assert "bsl_render" not in r.stdout
     baked = run("compile", "-E", "cl", "--param", "spread=0.7", str(f)).stdout
-    # the parameter is baked in: cos folded into 1 - cos(0.7)
-    assert "p_spread" not in baked and str(np.float32(1 - np.cos(0.7))) in baked
+    # the parameter is baked in: rand_cone's sin(spread / 2) folded to a constant
+    assert "p_spread" not in baked and str(np.float32(np.sin(0.35))) in baked
 
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
