@@ -303,3 +303,34 @@ def test_no_live_particle_gives_no_beams(sparks: beamsl.Shader) -> None:
     assert len(generate(drop_all, particles(10))) == 0
     assert len(generate(drop_all, particles(10), vertices=4)) == 0
     assert len(generate(sparks, particles(0))) == 0
+
+
+def test_scene_generator_beams_end_at_occluders(tmp_path: Path) -> None:
+    (tmp_path / "fall.bsl").write_text("""
+generator fall()
+{
+    vector d = normalize(vector(0, -1, 0) + 0.5 * rand_sphere(0));
+    start = P + d * 0.5 * vertex;
+    dir = d;
+    length = 3;
+    radius = 0.02;
+}""")
+    (tmp_path / "r.bsl").write_text("shader r() { }")
+    for vertices, occluded in ((1, True), (4, True), (4, False)):
+        scene = {"shader": "r.bsl", "camera": {"width": 8, "height": 6},
+                 "occluders": [{"type": "plane", "point": [0, 0.5, 0], "normal": [0, 1, 0]}],
+                 "beams": {"generator": "shader", "shader": "fall.bsl", "count": 300,
+                           "vertices": vertices, "occluded": occluded,
+                           "emitter": {"type": "points", "points": [[0, 1.5, 0]]}}}
+        (tmp_path / "s.json").write_text(json.dumps(scene))
+        b = beamsl.load_scene(tmp_path / "s.json").beams
+        if vertices == 1:
+            ends = b.start + b.direction * b.length[:, None]
+            assert np.allclose(ends[:, 1], 0.5, atol=1e-9)  # every beam reaches the floor
+        elif occluded:
+            assert len(b.curves) == 300 and abs(b.curves.vertices[:, 1].min() - 0.5) < 1e-9
+            # most chains reach the floor (their last vertex would be below it) and end on it
+            ends = b.curves.vertices[b.curves.offsets[1:] - 1]
+            assert (np.abs(ends[:, 1] - 0.5) < 1e-9).sum() > 200
+        else:
+            assert b.curves.vertices[:, 1].min() < 0.4  # through the floor

@@ -515,11 +515,26 @@ def test_clip_beams_through_a_sphere_mesh(ico) -> None:
     assert lo - 4 * sigma < blocked.mean() < hi + 4 * sigma
 
 
-def test_clip_beams_refuses_curved_beams() -> None:
-    curves = CurvedBeams([[0, 0, 0], [0, 0, 1.0], [0, 1.0, 2.0]], [0, 3], 0.1)
+def test_clip_beams_cuts_curved_beams_at_their_first_hit() -> None:
+    """A polyline ends where it first meets a surface, radius and power interpolated."""
+    verts = [[0, 0, 0], [0, 0, 1.0], [0, 1.0, 2.0], [0, 1.0, 4.0],   # crosses z = 1.5
+             [1, 0, 0], [1, 0, 1.0],                                  # stays below it
+             [2, 0, 1.5], [2, 0, 3.0]]                                # starts on it
+    curves = CurvedBeams(verts, [0, 4, 6, 8], [0.1, 0.2, 0.3, 0.4, 0.1, 0.1, 0.1, 0.1],
+                         np.arange(8.0)[:, None] * [1, 1, 1], beam_id=[7, 8, 9],
+                         attributes={"age": [1.0, 2.0, 3.0]})
     occ = Occluders()
-    occ.add_sphere([0, 0, 5.0], 1.0)
-    _refused(lambda: clip_beams(Beams(curves=curves), occ), "curved beams")
+    occ.add_plane([0, 0, 1.5], [0, 0, 1.0])
+    out = clip_beams(Beams(curves=curves), occ).curves
+    assert out is not None
+    assert list(out.beam_id) == [7, 8, 9] and list(out.attributes["age"]) == [1, 2, 3]
+    assert list(out.offsets) == [0, 3, 5, 7]
+    assert np.allclose(out.vertices[:3], [[0, 0, 0], [0, 0, 1], [0, 0.5, 1.5]])
+    assert np.allclose(out.radius[:3], [0.1, 0.2, 0.25])
+    assert np.allclose(out.power[2], [1.5, 1.5, 1.5])
+    assert np.allclose(out.vertices[3:5], [[1, 0, 0], [1, 0, 1]])
+    # starting on the plane it is not hit there (the self-hit rule), so it runs on
+    assert np.allclose(out.vertices[5:7], [[2, 0, 1.5], [2, 0, 3.0]])
 
 
 def test_a_closed_box_room_mesh_from_inside_is_exact_to_rounding() -> None:

@@ -36,7 +36,7 @@ import numpy as np
 from ..base.diagnostics import BeamslError
 from ..base.inputs import UNCONFINED, FileAccess, GiB, read_limited, shown_path
 from ..base.values import shown, vec3
-from ..renderer.beams import Beams
+from ..renderer.beams import Beams, CurvedBeams
 
 # A ray's origin must lie farther than EPS_REL times the coordinate scale from a surface to
 # hit it (module docstring): 1e4 times float64 rounding, while a wall 1e-7 beside a ray's
@@ -802,17 +802,72 @@ class Occluders:
 
 def clip_beams(beams: Beams, occluders: Occluders) -> Beams:
     """``beams`` with each straight beam ending at the first surface it hits (its length
-    shortened to the hit distance); every other field as it was.  Curved beams are refused."""
-    if beams.curves is not None and len(beams.curves):
-        raise BeamslError("clip_beams: curved beams cannot be clipped by occluders "
-                          f"({len(beams.curves)} given); clip straight beams only")
-    if not len(occluders) or beams.n_straight == 0:
+    shortened to the hit distance), and each curved beam at the first surface its polyline
+    hits (its vertices up to that segment, then the hit point, with radius and power
+    interpolated there; a curve hit at its very start is removed); every other field as
+    it was."""
+    if not len(occluders) or len(beams) == 0:
         return beams
-    hits = occluders.intersect(beams.start, beams.direction, beams.length)
-    length = np.where(hits.surface >= 0, np.minimum(hits.t, beams.length), beams.length)
-    out = replace(beams, length=length)
-    out.direction = beams.direction.copy()  # not normalised a second time: bit for bit
+    out = beams
+    if beams.n_straight:
+        hits = occluders.intersect(beams.start, beams.direction, beams.length)
+        length = np.where(hits.surface >= 0, np.minimum(hits.t, beams.length), beams.length)
+        out = replace(beams, length=length)
+        out.direction = beams.direction.copy()  # not normalised a second time: bit for bit
+    if beams.curves is not None and len(beams.curves):
+        out = replace(out, curves=_clip_curves(beams.curves, occluders))
+        out.direction = beams.direction.copy()
     return out
+
+
+def _clip_curves(c: CurvedBeams, occluders: Occluders) -> CurvedBeams | None:
+    """Each polyline cut at its first hit (segments in order along the curve)."""
+    m = len(c.vertices)
+    last = np.zeros(m, dtype=bool)
+    last[c.offsets[1:] - 1] = True
+    a = np.flatnonzero(~last)  # segment a runs from vertex a to a + 1
+    d = c.vertices[a + 1] - c.vertices[a]
+    seg_len = np.linalg.norm(d, axis=1)
+    ok = seg_len > 0
+    hit_t = np.full(len(a), np.inf)
+    if ok.any():
+        hits = occluders.intersect(c.vertices[a[ok]], d[ok] / seg_len[ok, None], seg_len[ok])
+        hit_t[np.flatnonzero(ok)[hits.surface >= 0]] = hits.t[hits.surface >= 0]
+    curve = c.curve_of_vertex()[a]
+    hit = np.isfinite(hit_t)
+    first = np.full(len(c), -1)
+    hit_idx = np.flatnonzero(hit)[::-1]  # the last assignment per curve wins: its first hit
+    first[curve[hit_idx]] = hit_idx
+    keep_v, new_v, new_r, new_p, counts, kept = [], [], [], [], [], []
+    for k in range(len(c)):
+        lo, hi = int(c.offsets[k]), int(c.offsets[k + 1])
+        s = first[k]
+        if s < 0:
+            keep_v.append(np.arange(lo, hi))
+            new_v.append(np.zeros((0, 3)))
+            new_r.append(np.zeros(0))
+            new_p.append(np.zeros((0, 3)))
+            counts.append(hi - lo)
+            kept.append(k)
+            continue
+        v0 = int(a[s])
+        u = float(hit_t[s] / seg_len[s])
+        if v0 == lo and hit_t[s] <= 0.0:
+            continue  # hit where it starts: nothing is left
+        keep_v.append(np.arange(lo, v0 + 1))
+        new_v.append((c.vertices[v0] + u * (c.vertices[v0 + 1] - c.vertices[v0]))[None])
+        new_r.append(np.array([c.radius[v0] + u * (c.radius[v0 + 1] - c.radius[v0])]))
+        new_p.append((c.power[v0] + u * (c.power[v0 + 1] - c.power[v0]))[None])
+        counts.append(v0 + 1 - lo + 1)
+        kept.append(k)
+    if not kept:
+        return None
+    verts = np.concatenate([np.concatenate([c.vertices[i], nv]) for i, nv in zip(keep_v, new_v)])
+    radius = np.concatenate([np.concatenate([c.radius[i], nr]) for i, nr in zip(keep_v, new_r)])
+    power = np.concatenate([np.concatenate([c.power[i], np_]) for i, np_ in zip(keep_v, new_p)])
+    idx = np.asarray(kept)
+    return CurvedBeams(verts, np.concatenate([[0], np.cumsum(counts)]), radius, power,
+                       c.beam_id[idx], {n: v[idx] for n, v in c.attributes.items()})
 
 
 __all__ = ["Hits", "Surface", "Occluders", "clip_beams", "load_mesh_file", "EPS_REL",

@@ -652,13 +652,16 @@ def _shader_beams(spec: dict[str, Any], key: str, base: Path, access: FileAccess
             particles = emitter.emit(count, seed=seed, sampler=spec.get("sampler", "sobol"))
     frame = 0.0 if world.frame is None else float(world.frame)
     try:
-        return generate(shader, particles, vertices=vertices, seed=seed,
-                        params=spec.get("params", {}), medium=world.medium, time=world.time,
-                        frame=frame, per_vertex=along, access=access, base_dir=base)
+        beams = generate(shader, particles, vertices=vertices, seed=seed,
+                         params=spec.get("params", {}), medium=world.medium, time=world.time,
+                         frame=frame, per_vertex=along, access=access, base_dir=base)
     except BeamslError as exc:
         if exc.message.startswith("params."):
             raise BeamslError(f"{key}.{exc.message}", where) from None
         raise
+    if world.occluders is not None and spec.get("occluded", True):
+        beams = clip_beams(beams, world.occluders)
+    return beams
 
 
 def _traced_beams(spec: dict[str, Any], key: str, where: str, world: _World) -> Beams:

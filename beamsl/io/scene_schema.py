@@ -220,6 +220,9 @@ SHADER_GENERATOR: dict[str, Any] = {
         "sampler": {"enum": ["sobol", "random"], "default": "sobol",
                     "description": "the emitter's samples on curves and meshes"},
         "params": PARAMS,
+        "occluded": {"type": "boolean", "default": True,
+                     "description": "beams end at the scene's `occluders` (a curved beam at "
+                     "the first surface its polyline meets)"},
     },
 }
 BEAM_SOURCE: dict[str, Any] = {
