@@ -970,19 +970,27 @@ def _usd_guard(name: str, prim: Any) -> str:
     return f"{name}:{prim.GetPath()}"
 
 
-def _usd_curves(full: Path, name: str, access: FileAccess, time_code: float | None
-                ) -> CurveData:
-    stage, prims, _ = _usd_prims(full, name, access, "BasisCurves")
+def _usd_read(full: Path, name: str, access: FileAccess, type_name: str,
+              read_prim: Any, what: str, time_code: float | None) -> list[Any]:
+    """``read_prim(prim, time_code, where)`` of every ``type_name`` prim; pxr's errors
+    become BeamslErrors naming the file and the prim."""
+    stage, prims, _ = _usd_prims(full, name, access, type_name)
     parts = []
     for prim in prims:
         where = _usd_guard(name, prim)
         try:
-            parts.append(_usd_curve_prim(prim, time_code, where))
+            parts.append(read_prim(prim, time_code, where))
         except BeamslError:
             raise
         except Exception as err:
-            raise BeamslError(f"cannot read the curves: {_tf_text(err)}", where) from None
+            raise BeamslError(f"cannot read the {what}: {_tf_text(err)}", where) from None
     del stage
+    return parts
+
+
+def _usd_curves(full: Path, name: str, access: FileAccess, time_code: float | None
+                ) -> CurveData:
+    parts = _usd_read(full, name, access, "BasisCurves", _usd_curve_prim, "curves", time_code)
     rows = [r for p in parts for r in p[1]]
     if not rows:
         raise BeamslError("the USD file's BasisCurves prims hold no curves", name)
@@ -1000,17 +1008,7 @@ def _usd_curves(full: Path, name: str, access: FileAccess, time_code: float | No
 
 def _usd_points(full: Path, name: str, access: FileAccess, time_code: float | None
                 ) -> PointData:
-    stage, prims, _ = _usd_prims(full, name, access, "Points")
-    parts = []
-    for prim in prims:
-        where = _usd_guard(name, prim)
-        try:
-            parts.append(_usd_point_prim(prim, time_code, where))
-        except BeamslError:
-            raise
-        except Exception as err:
-            raise BeamslError(f"cannot read the points: {_tf_text(err)}", where) from None
-    del stage
+    parts = _usd_read(full, name, access, "Points", _usd_point_prim, "points", time_code)
     pts = np.concatenate([p[0] for p in parts])
     if not len(pts):
         raise BeamslError("the USD file's Points prims hold no points", name)

@@ -29,7 +29,7 @@ from ..renderer.budget import check_allocation
 from .curve_files import (CURVE_FORMATS, CurveData, PointData, WrongContent, curves_from_lists,
                           load_curves, load_points, numbers_array, points_from_lists)
 from .occluders import MAX_COORD, MESH_FORMATS, _mesh_arrays, load_mesh_file
-from .sampling import SAMPLERS, unit_samples
+from .sampling import check_seed_sampler, unit_samples
 
 EMITTER_TYPES = ("points", "curves", "mesh")
 MAX_PARTICLES = 2 ** 31 - 1   # particle and element ids are int32 on the device
@@ -76,15 +76,6 @@ def _count(count: object, where: str) -> int:
     count = int(count)
     check_allocation(float(BYTES_PER_PARTICLE) * count, f"'count': {count} particles", where)
     return count
-
-
-def _seed_sampler(seed: object, sampler: object, where: str) -> None:
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) \
-            or seed < 0:
-        raise BeamslError(f"'seed' must be an integer >= 0, got {shown(seed)}", where)
-    if not isinstance(sampler, str) or sampler not in SAMPLERS:
-        raise BeamslError(f"'sampler' must be one of {', '.join(SAMPLERS)}, got "
-                          f"{shown(sampler)}", where)
 
 
 def _rows(value: Any, label: str, where: str, tail: tuple[int, ...], n: int | None = None,
@@ -182,7 +173,7 @@ class PointEmitter:
         """``count`` particles, particle i on point i % M (seed and sampler are checked but
         change nothing: there is nothing to sample)."""
         n = _count(count, self.where)
-        _seed_sampler(seed, sampler, self.where)
+        check_seed_sampler(seed, sampler, self.where)
         k = np.arange(n, dtype=np.int64) % len(self.points)
         return Particles(self.points[k], np.array(self.normals[k]), _index_fraction(n),
                          k.astype(np.int32), self.width[k], self.color[k])
@@ -309,7 +300,7 @@ class CurveEmitter:
         over all curves (xi from ``unit_samples(count, 1, seed, sampler)``): stratified,
         and ordered along the curves by i."""
         n = _count(count, self.where)
-        _seed_sampler(seed, sampler, self.where)
+        check_seed_sampler(seed, sampler, self.where)
         xi = unit_samples(n, 1, int(seed), sampler)[:, 0]
         target = (np.arange(n) + xi) / max(n, 1) * self.total_length
         j = np.clip(np.searchsorted(self._cum, target, side="right") - 1, 0,
@@ -427,7 +418,7 @@ class MeshEmitter:
     def emit(self, count: int, seed: int = 0, sampler: str = "sobol") -> Particles:
         """``count`` particles uniform by area (3-D samples from ``unit_samples``)."""
         n = _count(count, self.where)
-        _seed_sampler(seed, sampler, self.where)
+        check_seed_sampler(seed, sampler, self.where)
         u = unit_samples(n, 3, int(seed), sampler)
         j = np.clip(np.searchsorted(self._cum, u[:, 0] * self.total_area, side="right") - 1,
                     0, len(self._live) - 1)

@@ -18,7 +18,7 @@ import numpy as np
 from ..base.diagnostics import BeamslError
 from ..base.values import check_bounds, number, shown, vec3
 from ..renderer.budget import check_allocation
-from .sampling import SAMPLERS, SOBOL_MAX_POINTS, unit_samples
+from .sampling import SOBOL_MAX_POINTS, check_seed_sampler, unit_samples
 from .spot import orthonormal_frame
 
 MAX_PHOTONS = 2 ** 31 - 1  # photon and beam ids are int32 on the device
@@ -643,12 +643,7 @@ def emit_photons(lights: Sequence[Light], count: int, *, seed: int = 0,
         raise BeamslError(f"'count' must be an integer in 1..{MAX_PHOTONS}, got "
                           f"{shown(count)}", where)
     count = int(count)
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) \
-            or seed < 0:
-        raise BeamslError(f"'seed' must be an integer >= 0, got {shown(seed)}", where)
-    if not isinstance(sampler, str) or sampler not in SAMPLERS:
-        raise BeamslError(f"'sampler' must be one of {', '.join(SAMPLERS)}, got "
-                          f"{shown(sampler)}", where)
+    check_seed_sampler(seed, sampler, where)
     if bounds is not None:
         bounds = check_bounds(bounds, where)
     powers = np.array([light.power(bounds) for light in lights])

@@ -40,6 +40,16 @@ def _sobol_engine(dims: int, rng: np.random.Generator) -> object:
     return qmc.Sobol(d=dims, scramble=True, **{key: rng})
 
 
+def check_seed_sampler(seed: object, sampler: object, where: str) -> None:
+    """Refuse a seed that is not an integer >= 0 or a sampler not in SAMPLERS."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) \
+            or seed < 0:
+        raise BeamslError(f"'seed' must be an integer >= 0, got {shown(seed)}", where)
+    if not isinstance(sampler, str) or sampler not in SAMPLERS:
+        raise BeamslError(f"'sampler' must be one of {', '.join(SAMPLERS)}, got "
+                          f"{shown(sampler)}", where)
+
+
 def unit_samples(n: int, dims: int, seed: int, sampler: str = "sobol") -> np.ndarray:
     """``n`` points (n, dims) float64 in [0, 1)^dims.
 

@@ -215,7 +215,7 @@ SHADER_GENERATOR: dict[str, Any] = {
         "along_curves": {"type": "boolean", "default": False,
                          "description": "with a curves emitter: one chain per curve, its "
                          "`vertices` spread evenly along it by arc length"},
-        "seed": _integer(-2 ** 31, 2 ** 31 - 1, "the generator's `seed` (its `rand`) and "
+        "seed": _integer(0, 2 ** 31 - 1, "the generator's `seed` (its `rand`) and "
                          "the emitter's sampling", default=0),
         "sampler": {"enum": ["sobol", "random"], "default": "sobol",
                     "description": "the emitter's samples on curves and meshes"},

@@ -77,6 +77,15 @@ class ShaderKind:
 S, B, C = Rate.SAMPLE, Rate.BEAM, Rate.SCENE
 F, I, COL, VEC = Type.FLOAT, Type.INT, Type.COLOR, Type.VECTOR
 
+# the scene's time and medium, which every kind reads
+SCENE_GLOBALS: tuple[GlobalVar, ...] = (
+    GlobalVar("time", F, C, "scene time in seconds"),
+    GlobalVar("frame", F, C, "scene frame number"),
+    GlobalVar("sigma_s", COL, C, "medium scattering coefficient"),
+    GlobalVar("sigma_a", COL, C, "medium absorption coefficient"),
+    GlobalVar("sigma_t", COL, C, "medium extinction coefficient, sigma_s + sigma_a"),
+)
+
 BEAM_GLOBALS: tuple[GlobalVar, ...] = (
     GlobalVar("u", F, S, "distance from the sample to the beam axis (0 .. radius)"),
     GlobalVar("v", F, S, "distance along the beam from its start (arc length on curved beams)"),
@@ -100,11 +109,7 @@ BEAM_GLOBALS: tuple[GlobalVar, ...] = (
     GlobalVar("length", F, B, "the beam's length (whole path for curved beams)"),
     GlobalVar("beam_dir", VEC, B, "unit direction of the beam (segment) at the sample"),
     GlobalVar("beam_start", VEC, B, "world position of the beam's start"),
-    GlobalVar("time", F, C, "scene time in seconds"),
-    GlobalVar("frame", F, C, "scene frame number"),
-    GlobalVar("sigma_s", COL, C, "medium scattering coefficient"),
-    GlobalVar("sigma_a", COL, C, "medium absorption coefficient"),
-    GlobalVar("sigma_t", COL, C, "medium extinction coefficient, sigma_s + sigma_a"),
+    *SCENE_GLOBALS,
     GlobalVar("phase_model", I, C, "medium phase function: PHASE_ISOTROPIC, PHASE_HG, ..."),
     GlobalVar("phase_g", F, C, "medium phase function asymmetry (g or k)"),
     GlobalVar("kernel_model", I, C, "beam kernel: KERNEL_BOX or KERNEL_EPANECHNIKOV"),
@@ -134,11 +139,7 @@ PARTICLE_GLOBALS: tuple[GlobalVar, ...] = (
     GlobalVar("count", I, C, "number of particles"),
     GlobalVar("vertices", I, C, "vertices per chain (1: each particle is a straight beam)"),
     GlobalVar("seed", I, C, "the generator's seed"),
-    GlobalVar("time", F, C, "scene time in seconds"),
-    GlobalVar("frame", F, C, "scene frame number"),
-    GlobalVar("sigma_s", COL, C, "medium scattering coefficient"),
-    GlobalVar("sigma_a", COL, C, "medium absorption coefficient"),
-    GlobalVar("sigma_t", COL, C, "medium extinction coefficient, sigma_s + sigma_a"),
+    *SCENE_GLOBALS,
 )
 
 PARTICLE_OUTPUTS: tuple[OutputVar, ...] = (
