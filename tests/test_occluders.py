@@ -589,3 +589,35 @@ def test_photons_bouncing_in_a_closed_room_never_leak(offset: float) -> None:
         assert ((q[:, 1] >= -1e-9) & (q[:, 1] <= 60 + 1e-9)).all()
         d = unit(rng.normal(size=(n, 3)))  # uniform over the hemisphere the normal faces
         d = np.where((np.einsum("ij,ij->i", d, h.normal) < 0)[:, None], -d, d)
+
+
+def test_camera_rays_stop_at_the_nearest_surface() -> None:
+    """A wall hides the fog behind it: the render equals one with the wall's depth image,
+    and a depth image nearer than the wall still wins."""
+    from dataclasses import replace
+
+    import beamsl
+    from beamsl.generation.occluders import stop_camera_rays
+    rng = np.random.default_rng(4)
+    n = 300
+    beams = beamsl.Beams(start=rng.uniform(-2, 2, (n, 3)), direction=rng.normal(size=(n, 3)),
+                         length=rng.uniform(0.5, 3, n), radius=0.15, power=1.0)
+    cam = beamsl.Camera(position=(0, 0, 5), look_at=(0, 0, 0), fov=40, width=40, height=30)
+    occ = Occluders()
+    occ.add_plane([0, 0, 0.5], [0, 0, 1.0])  # the wall z = 0.5, 4.5 in front of the eye
+    stopped = stop_camera_rays(cam, occ)
+    assert np.allclose(stopped.depth, 4.5, rtol=1e-12)
+    shader = beamsl.compile("shader physical() { }")
+    med = beamsl.Medium(sigma_s=0.3, sigma_a=0.05)
+    walled = beamsl.render(shader, beams, stopped, med).image
+    depth = beamsl.render(shader, beams, replace(cam, depth=np.full((30, 40), 4.5)), med).image
+    open_ = beamsl.render(shader, beams, cam, med).image
+    assert np.allclose(walled, depth, rtol=1e-6, atol=1e-9)
+    assert walled.sum() < 0.8 * open_.sum()
+    near = stop_camera_rays(replace(cam, depth=np.full((30, 40), 2.0)), occ)
+    assert np.allclose(near.depth, 2.0)
+    # a wall seen by part of the image only: rays past its edge stay unbounded
+    occ2 = Occluders()
+    occ2.add_box([0.0, -5, -1], [5, 5, 0.5])
+    half = stop_camera_rays(cam, occ2).depth
+    assert np.allclose(half[:, 25:], 4.5) and np.all(half[:, :15] > 1e30)

@@ -37,6 +37,9 @@ from ..base.diagnostics import BeamslError
 from ..base.inputs import UNCONFINED, FileAccess, GiB, read_limited, shown_path
 from ..base.values import shown, vec3
 from ..renderer.beams import Beams, CurvedBeams
+from ..renderer.camera import Camera
+
+_F32_MAX = float(np.finfo(np.float32).max)
 
 # A ray's origin must lie farther than EPS_REL times the coordinate scale from a surface to
 # hit it (module docstring): 1e4 times float64 rounding, while a wall 1e-7 beside a ray's
@@ -800,6 +803,23 @@ class Occluders:
         return hits
 
 
+def stop_camera_rays(camera: Camera, occluders: Occluders | None) -> Camera:
+    """``camera`` with its rays ending at the nearest surface of ``occluders`` as well as at
+    its own depth image (the nearer wins): the fog behind a surface is hidden. Pixels that
+    see no surface and have no depth keep an unbounded ray (depth float32 max)."""
+    if occluders is None or not len(occluders):
+        return camera
+    dirs = camera.ray_directions().reshape(-1, 3)
+    tmax = camera.ray_tmax().reshape(-1)
+    origin = np.broadcast_to(np.asarray(camera.position, dtype=np.float64), dirs.shape)
+    hits = occluders.intersect(origin, dirs, tmax)
+    t = np.where(hits.surface >= 0, np.minimum(hits.t, tmax), tmax)
+    forward = camera.basis()[0]
+    depth = t * (dirs @ forward)
+    depth = np.where(np.isfinite(depth), depth, _F32_MAX).reshape(camera.height, camera.width)
+    return replace(camera, depth=np.minimum(depth, _F32_MAX))
+
+
 def clip_beams(beams: Beams, occluders: Occluders) -> Beams:
     """``beams`` with each straight beam ending at the first surface it hits (its length
     shortened to the hit distance), and each curved beam at the first surface its polyline
@@ -870,6 +890,6 @@ def _clip_curves(c: CurvedBeams, occluders: Occluders) -> CurvedBeams | None:
                        c.beam_id[idx], {n: v[idx] for n, v in c.attributes.items()})
 
 
-__all__ = ["Hits", "Surface", "Occluders", "clip_beams", "load_mesh_file", "EPS_REL",
+__all__ = ["Hits", "Surface", "Occluders", "clip_beams", "stop_camera_rays", "load_mesh_file", "EPS_REL",
            "MAX_MESH_FILE_BYTES", "MESH_FORMATS", "KINDS", "PlaneGeometry", "BoxGeometry",
            "SphereGeometry", "MeshGeometry"]

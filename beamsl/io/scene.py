@@ -22,7 +22,7 @@ from ..base.diagnostics import BeamslError
 from ..base.inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited, shown_path
 from ..compiler.shader import Shader, compile
 from ..generation.lights import LIGHT_TYPES, Light, emit_photons
-from ..generation.occluders import Occluders, clip_beams
+from ..generation.occluders import Occluders, clip_beams, stop_camera_rays
 from ..generation.photons import trace_photons
 from ..renderer.beams import Beams, load_beams
 from ..renderer.bind import RenderOptions, RenderResult, resolve_params
@@ -70,6 +70,13 @@ class Scene:
     path: str | None = None
     access: FileAccess = field(default=UNCONFINED, repr=False)
     base_dir: str | None = None
+    # surfaces that end beams and camera rays (the fog behind them is hidden)
+    occluders: Occluders | None = field(default=None, repr=False)
+
+    def render_camera(self) -> Camera:
+        """The camera whose rays the render traces: ending at the occluders' surfaces and
+        at the camera's depth image, whichever is nearer."""
+        return stop_camera_rays(self.camera, self.occluders)
 
     def render(self, backend: str = "opencl", **overrides: Any) -> RenderResult:
         """Render this scene; ``overrides`` replace RenderOptions fields."""
@@ -80,7 +87,7 @@ class Scene:
             check_image_size(self.camera.width, self.camera.height, backend,
                              self.camera.depth is not None, self.path,
                              "camera.width x camera.height")
-        return render(self.shader, self.beams, self.camera, self.medium, self.params,
+        return render(self.shader, self.beams, self.render_camera(), self.medium, self.params,
                       self.textures, opts, backend, access=self.access,
                       base_dir=self.base_dir)
 
@@ -455,7 +462,7 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
         # does not choose where anything is written
         output = None if access.confined else str(Path.cwd() / output)
     return Scene(shader, beams, camera, medium, params, textures, options, output, where,
-                 access=access, base_dir=str(base))
+                 access=access, base_dir=str(base), occluders=world.occluders)
 
 
 def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
