@@ -25,6 +25,8 @@ LAYER_OF_PACKAGE = {
     # scene data, binning and culling, binding a shader to a scene, the two backends,
     # render(), NaN diagnosis; making beams
     "renderer": "render", "generation": "render",
+    # surfaces lit by the lights (they read the lights and occluders of generation)
+    "shading": "render",
     # scene files
     "io": "io",
 }

@@ -56,8 +56,10 @@ def test_spot_light_beams_carry_its_exact_power_and_end_on_the_sphere(tmp_path: 
 def test_the_sphere_casts_a_volumetric_shadow(tmp_path: Path) -> None:
     data = copy.deepcopy(SHADOW)
     data["camera"].update(width=64, height=36)
-    image = load_scene(_scene(tmp_path, data)).render().image
-    assert np.isfinite(image).all()
+    sc = load_scene(_scene(tmp_path, data))
+    # the beams' fog alone (the render adds the lit floor and sphere)
+    image = beamsl.render(sc.shader, sc.beams, sc.render_camera(), sc.medium).image
+    assert np.isfinite(image).all() and np.isfinite(sc.render().image).all()
     open_data = copy.deepcopy(data)
     del open_data["occluders"]
     (tmp_path / "open").mkdir()

@@ -218,6 +218,14 @@ class Light(ABC):
         """Photon origins (n, 3) and unit directions (n, 3) from unit samples ``u``
         (n, 4), distributed exactly as the light emits its power."""
 
+    @abstractmethod
+    def illuminate(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What the light sends to the points ``x`` (n, 3): unit directions towards it
+        (n, 3), distances (n,) (inf for a directional light), and the irradiance (n, 3) on
+        a surface facing that direction, before its cosine, shadowing and the medium; for
+        an area light an unbiased one-sample estimate from unit samples ``u`` (n, 2)."""
+
 
 @dataclass(eq=False)
 class PointLight(Light):
@@ -237,6 +245,10 @@ class PointLight(Light):
     def radiant_intensity(self, directions: np.ndarray) -> np.ndarray:
         """Intensity (n, 3) in W/sr towards each direction (n, 3)."""
         return np.broadcast_to(self.intensity, (len(directions), 3)).copy()
+
+    def illuminate(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _from_point(self, x)
 
     def power(self, bounds: Bounds | None = None) -> np.ndarray:
         """4 pi I."""
@@ -312,6 +324,10 @@ class SpotLight(Light):
     def radiant_intensity(self, directions: np.ndarray) -> np.ndarray:
         """Intensity (n, 3) in W/sr towards each direction (n, 3)."""
         return self.falloff(directions)[:, None] * self.intensity
+
+    def illuminate(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return _from_point(self, x)
 
     def power(self, bounds: Bounds | None = None) -> np.ndarray:
         """2 pi I [1 - (sin(alpha) - sin(beta)) / (alpha - beta)], or 2 pi I (1 - cos(alpha))
@@ -408,6 +424,12 @@ class DirectionalLight(Light):
         of |d_k| times the area of the faces perpendicular to axis k."""
         return float(self._faces(bounds)[2].sum())
 
+    def illuminate(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = len(x)
+        return (np.broadcast_to(-self.direction, (n, 3)).copy(), np.full(n, np.inf),
+                np.broadcast_to(self.irradiance, (n, 3)).copy())
+
     def power(self, bounds: Bounds | None = None) -> np.ndarray:
         """E times the box's projected area."""
         return _finite_power(self.projected_area(bounds),  # type: ignore[arg-type]
@@ -479,6 +501,23 @@ class _AreaLight(Light):
     def _local_points(self, u0: np.ndarray, u1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Points on the shape in its own frame (z = 0) from two unit samples."""
 
+    def illuminate(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A point y uniform on the shape (pdf 1 / A): L cos(theta_y) A / |y - x|^2, with
+        theta_y the angle at the light between its front normal and the way to x."""
+        u = np.asarray(u, dtype=np.float64)
+        lx, ly = self._local_points(u[:, 0], u[:, 1])
+        m = self.to_world
+        y = lx[:, None] * m[:3, 0] + ly[:, None] * m[:3, 1] + m[:3, 3]
+        d = y - np.asarray(x, dtype=np.float64)
+        dist = np.linalg.norm(d, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = d / dist[:, None]
+            cos_y = np.maximum(-(w @ self.normal), 0.0)
+            e = np.where(dist[:, None] > 0.0,
+                         self.radiance * (cos_y * self.area / (dist * dist))[:, None], 0.0)
+        return np.nan_to_num(w), dist, e
+
     def emit(self, u: np.ndarray, bounds: Bounds | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
         """Origins uniform on the shape by u[:, :2], directions cosine-weighted about the
@@ -492,6 +531,17 @@ class _AreaLight(Light):
         b1, b2 = orthonormal_frame(n)
         d = lx[:, None] * b1 + ly[:, None] * b2 + lz[:, None] * n
         return origin, d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _from_point(light: "PointLight | SpotLight", x: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A point light's (or spot's) I(-w) / r^2 at ``x``, w the way to the light."""
+    d = light.position - np.asarray(x, dtype=np.float64)
+    dist = np.linalg.norm(d, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.nan_to_num(d / dist[:, None])
+        e = light.radiant_intensity(-w) / (dist * dist)[:, None]
+    return w, dist, np.where(dist[:, None] > 0.0, e, 0.0)
 
 
 def _look_at(origin: object, target: object, up: object, sx: float, sy: float,

@@ -25,7 +25,7 @@ from ..base.values import is_real, shown
 from ..lang.shader_kinds import PHASE_MODELS
 from ..renderer.beams import Beams
 from ..renderer.budget import BYTES_PER_BEAM, physical_memory
-from ..renderer.medium import Medium
+from ..renderer.medium import Medium, box_span
 from .spot import MAX_COUNT, MIN_TRANSMITTANCE
 
 if TYPE_CHECKING:
@@ -161,20 +161,6 @@ def _box(bounds: object) -> tuple[np.ndarray, np.ndarray] | None:
             raise BeamslError(f"'bounds' min[{k}] ({lo[k]}) must be finite and < max[{k}] "
                               f"({hi[k]})", _WHERE)
     return lo, hi
-
-
-def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
-          ) -> tuple[np.ndarray, np.ndarray]:
-    """Entry and exit distances (n,) of each ray with the box (t0 > t1 where it misses)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / d
-        ta = (lo - o) * inv
-        tb = (hi - o) * inv
-    flat = d == 0.0
-    inside = (o >= lo) & (o <= hi)
-    near = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
-    far = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
-    return np.maximum(near.max(axis=1), 0.0), far.min(axis=1)
 
 
 def _photon_arrays(photons: Any) -> tuple[np.ndarray, ...]:
@@ -353,7 +339,7 @@ def trace_photons(photons: "Photons", medium: Medium, *,
         if box is None:
             t0, t1 = np.zeros(m), t_hit
         else:
-            t0, t1 = _slab(pos, dirs, *box)
+            t0, t1 = box_span(pos, dirs, *box)
             t1 = np.minimum(t1, t_hit)
         seg = np.where(t0 < t1, t1 - t0, 0.0)  # the path's length inside the medium
         length = np.minimum(seg, cap_length)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 import json
 import re
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ from ..renderer.camera import Camera, check_image_size
 from ..renderer.medium import Medium
 from ..renderer.render import render
 from ..renderer.texture import load_texture
+from ..shading.surfaces import shade_surfaces
 from .scene_schema import (LIGHT, LIGHTS_GENERATOR, MAX_LIST, OCCLUDER, SCENE_SCHEMA,
                            SHADER_GENERATOR,
                            SPOT_GENERATOR, describe, validator)
@@ -70,8 +72,11 @@ class Scene:
     path: str | None = None
     access: FileAccess = field(default=UNCONFINED, repr=False)
     base_dir: str | None = None
-    # surfaces that end beams and camera rays (the fog behind them is hidden)
+    # surfaces that end beams and camera rays (the fog behind them is hidden), lit by the
+    # lights (docs/surfaces.md)
     occluders: Occluders | None = field(default=None, repr=False)
+    lights: list[Light] = field(default_factory=list, repr=False)
+    surface_samples: int = 16
 
     def render_camera(self) -> Camera:
         """The camera whose rays the render traces: ending at the occluders' surfaces and
@@ -87,9 +92,17 @@ class Scene:
             check_image_size(self.camera.width, self.camera.height, backend,
                              self.camera.depth is not None, self.path,
                              "camera.width x camera.height")
-        return render(self.shader, self.beams, self.render_camera(), self.medium, self.params,
-                      self.textures, opts, backend, access=self.access,
-                      base_dir=self.base_dir)
+        res = render(self.shader, self.beams, self.render_camera(), self.medium, self.params,
+                     self.textures, opts, backend, access=self.access, base_dir=self.base_dir)
+        if self.occluders is None or not len(self.occluders):
+            return res
+        t0 = time.perf_counter()
+        surf = shade_surfaces(self.camera, self.occluders, self.lights, self.medium,
+                              samples=self.surface_samples)
+        image = (res.image + surf.radiance).astype(res.image.dtype)
+        stats = {**res.stats, "surface_pixels": int(surf.hit.sum()),
+                 "surfaces_s": time.perf_counter() - t0}
+        return RenderResult(image, stats)
 
 
 # -- reading and plain data ----------------------------------------------------------------
@@ -462,7 +475,8 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
         # does not choose where anything is written
         output = None if access.confined else str(Path.cwd() / output)
     return Scene(shader, beams, camera, medium, params, textures, options, output, where,
-                 access=access, base_dir=str(base), occluders=world.occluders)
+                 access=access, base_dir=str(base), occluders=world.occluders,
+                 lights=world.lights)
 
 
 def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,

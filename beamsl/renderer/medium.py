@@ -11,6 +11,21 @@ from ..base.values import check_bounds
 from ..lang.shader_kinds import PHASE_MODELS
 
 
+def box_span(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Entry and exit distances (n,) of the rays ``o + t d`` with the box (entry clamped
+    at 0; entry > exit where a ray misses)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        ta = (lo - o) * inv
+        tb = (hi - o) * inv
+    flat = d == 0.0
+    inside = (o >= lo) & (o <= hi)
+    near = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+    far = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+    return np.maximum(near.max(axis=1), 0.0), far.min(axis=1)
+
+
 def _shown(value: object) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
@@ -86,6 +101,21 @@ class Medium:
     @property
     def phase_model(self) -> int:
         return PHASE_MODELS[self.phase]
+
+    def transmittance(self, o: np.ndarray, d: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """exp(-sigma_t L) (n, 3) along the rays ``o + s d`` (unit ``d``) for s in [0, t]
+        (n,), L the part inside the medium's box (all of it without one); 0 for an endless
+        ray through the medium."""
+        t = np.asarray(t, dtype=np.float64)
+        if self.bounds is None:
+            length = t
+        else:
+            near, far = box_span(np.asarray(o, np.float64), np.asarray(d, np.float64),
+                                 *self.bounds)
+            length = np.maximum(np.minimum(far, t) - near, 0.0)
+        with np.errstate(invalid="ignore"):
+            tau = self.sigma_t * length[:, None]
+        return np.exp(-np.where(np.isnan(tau), 0.0, tau))  # 0 * inf: no extinction
 
     @classmethod
     def from_target_colors(cls, c1: object, c2: object, power: object | None = None,

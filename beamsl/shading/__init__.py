@@ -1,0 +1,2 @@
+"""Shading surfaces: the occluders a camera sees, lit by the scene's lights through the
+medium."""
