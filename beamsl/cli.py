@@ -108,6 +108,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="EXR pixels as 32-bit floats")
     p.add_argument("--debugnan", action="store_true",
                    help="report the first pixel and beam that produce NaN or Inf")
+    p.add_argument("--frames", metavar="RANGE",
+                   help="render a sequence of frames: 1-240, 1-240x2 (every 2nd), 10, "
+                        "1-10,20,30-40x5, -5--1; -o then needs one frame number "
+                        "(out.####.exr, out.%%04d.exr, out.$F4.exr); see docs/sequences.md")
+    p.add_argument("--fps", type=_positive, metavar="FPS",
+                   help="with --frames: frames per second, each frame's time is "
+                        "frame / FPS (default 24)")
+    p.add_argument("--resume", action="store_true",
+                   help="with --frames: skip the frames whose image is already complete")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     _common(p)
     return ap
@@ -130,6 +139,13 @@ def _finite(text: str) -> float:
         raise argparse.ArgumentTypeError(f"needs a number, got '{text}'") from None
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"needs a finite number, got '{text}'")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = _finite(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"needs a number > 0, got '{text}'")
     return v
 
 
@@ -278,6 +294,17 @@ def cmd_compile(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     from .base.images import write_image
     from .io.scene import load_scene
+    from .io.sequence import image_metadata
+    if args.frames is None:
+        for flag, given in (("--fps", args.fps is not None), ("--resume", args.resume)):
+            if given:
+                raise BeamslError(f"{flag} applies to sequences: give --frames too")
+    else:
+        for flag, value in (("--time", args.time), ("--frame", args.frame)):
+            if value is not None:
+                raise BeamslError(f"{flag} cannot be used with --frames: each frame's "
+                                  f"'frame' is its number and its 'time' frame / fps "
+                                  f"(--fps)")
     ov: dict[str, Any] = {"params": _params(args.param), "render": {}, "origin": {
         "params": "--param", "defines": "-D", "size": "--size", "shader": "--shader",
         "render.lanes": "--lanes", "render.cull_tolerance": "--cull", "render.time": "--time",
@@ -296,6 +323,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         ov["render"]["binning"] = False
     if args.opt0:
         ov["render"]["specialise"] = False
+    if args.frames is not None:
+        return _render_frames(args, ov)
     scene = load_scene(args.scene, ov, access=_access(args, args.scene))
     _print_diags(scene.shader.diagnostics, scene.shader.sources, False)
     output = args.output or scene.output
@@ -304,10 +333,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             " (with --confine the scene's 'output' is not used)" if args.confine
             else " or 'output' in the scene"), args.scene)
     _check_output(output)
-    if args.cull is not None and scene.shader.decl.outputs_written and not args.quiet:
-        print(f"{args.scene}: warning: --cull has no effect: shader '{scene.shader.name}' "
-              f"defines {', '.join(sorted(scene.shader.decl.outputs_written))}, so no bound "
-              f"on a beam's contribution is known", file=sys.stderr)
+    _warn_cull(args, scene)
     t0 = time.perf_counter()
     res = scene.render(args.backend, progress=not args.quiet, debug_nan=args.debugnan,
                        device=args.device)
@@ -317,10 +343,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         if not np.all(np.isfinite(img)):
             print(f"{args.scene}: error: {_explain_nan(scene, res, args)}", file=sys.stderr)
             return 1
-    meta = {"shader": scene.shader.name, "shader_file": scene.shader.program.main_file,
-            "params": json.dumps({k: _jsonable(v) for k, v in scene.params.items()}),
-            "beams": len(scene.beams), "segments": res.stats.get("segments", 0),
-            "render_time_s": round(time.perf_counter() - t0, 4), "backend": args.backend}
+    meta = image_metadata(scene, res, args.backend, time.perf_counter() - t0)
     write_image(output, img, meta, dtype=args.dtype)
     if not args.quiet and args.cull is not None and not scene.shader.decl.outputs_written:
         print(f"culled {res.stats.get('culled', 0)} of {res.stats.get('segments', 0)} "
@@ -329,6 +352,48 @@ def cmd_render(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"wrote {output} ({img.shape[1]}x{img.shape[0]}, {len(scene.beams)} beams, "
               f"{time.perf_counter() - t0:.2f}s)", file=sys.stderr)
+    return 0
+
+
+def _warn_cull(args: argparse.Namespace, scene: Any) -> None:
+    if args.cull is not None and scene.shader.decl.outputs_written and not args.quiet:
+        print(f"{args.scene}: warning: --cull has no effect: shader '{scene.shader.name}' "
+              f"defines {', '.join(sorted(scene.shader.decl.outputs_written))}, so no bound "
+              f"on a beam's contribution is known", file=sys.stderr)
+
+
+def _render_frames(args: argparse.Namespace, ov: dict[str, Any]) -> int:
+    """``render --frames``: the sequence loop of beamsl.io.sequence, with the single
+    render's reports (the shader's warnings and --cull's once, --debugnan's explanation)."""
+    from .io.sequence import DEFAULT_FPS, check_pattern, parse_frames, render_sequence
+    frames = parse_frames(args.frames)
+    if args.output:
+        check_pattern(args.output, what="-o")
+    elif args.confine:
+        raise BeamslError("no output images: give -o OUT.####.exr (with --confine the "
+                          "scene's 'output' is not used)", args.scene)
+    loaded = []
+
+    def on_scene(frame: int, scene: Any) -> None:
+        if loaded:
+            return
+        loaded.append(frame)
+        _print_diags(scene.shader.diagnostics, scene.shader.sources, False)
+        _warn_cull(args, scene)
+
+    def on_render(frame: int, scene: Any, res: Any) -> None:
+        if args.debugnan:
+            import numpy as np
+            if not np.all(np.isfinite(res.image)):
+                raise BeamslError(_explain_nan(scene, res, args), args.scene)
+
+    render_sequence(args.scene, frames, args.output,
+                    fps=DEFAULT_FPS if args.fps is None else args.fps, resume=args.resume,
+                    overrides=ov, access=_access(args, args.scene), backend=args.backend,
+                    dtype=args.dtype,
+                    render_options={"debug_nan": args.debugnan, "device": args.device},
+                    frames_text=args.frames.strip(), quiet=args.quiet, on_scene=on_scene,
+                    on_render=on_render)
     return 0
 
 
@@ -350,21 +415,13 @@ def _explain_nan(scene: Any, res: Any, args: argparse.Namespace) -> str:
         from .renderer.debugnan import explain_nan
         from .renderer.bind import RenderOptions
         opts = RenderOptions(**{**vars(scene.options), "device": args.device})
-        rep = explain_nan(scene.shader, scene.beams, scene.camera, scene.medium,
+        rep = explain_nan(scene.shader, scene.beams, scene.render_camera(), scene.medium,
                           scene.params, scene.textures, opts, result=res,
                           access=scene.access, base_dir=scene.base_dir)
         if rep is not None:
             return f"{rep} (shader '{scene.shader.name}')"
     y, x, _ = (int(v) for v in np.argwhere(~np.isfinite(res.image))[0])
     return f"NaN/Inf at pixel {(x, y)} (shader '{scene.shader.name}')"
-
-
-def _jsonable(v: Any) -> Any:
-    import numpy as np
-    a = np.asarray(v)
-    if a.dtype.kind in "US":
-        return str(v)
-    return a.reshape(-1).tolist() if a.size > 1 else a.reshape(-1)[0].item()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -110,6 +110,11 @@ class BoundTexture:
         return self.texture.lookup(s, self.wrap)
 
 
+# scene globals that change every frame of a sequence: kernel arguments, never baked in, so
+# a sequence builds its kernels once
+PER_FRAME = ("time", "frame")
+
+
 def scene_globals(medium: Medium, options: RenderOptions) -> dict[str, Any]:
     """Values of the scene-rate globals for this render."""
     return {"sigma_s": medium.sigma_s, "sigma_a": medium.sigma_a, "sigma_t": medium.sigma_t,
@@ -268,16 +273,18 @@ def specialisation(shader: Shader, values: Mapping[str, Any], medium: Medium | N
     """What to bake into the kernel.  String parameters name textures and spline bases, so
     they are always baked (even when interactive or with specialisation off); everything
     else only when ``options.specialise`` is on and the parameter is not interactive.
-    With no ``medium`` (a kernel for any scene) no scene global is baked."""
+    With no ``medium`` (a kernel for any scene) no scene global is baked, and ``time`` and
+    ``frame`` never are."""
     strings = {p.name for p in shader.decl.params
                if p.symbol is not None and p.symbol.type == Type.STRING}
     interactive = {p.name for p in shader.decl.params if p.interactive} - strings
     if not options.specialise:
         return Specialisation(params={k: v for k, v in values.items() if k in strings},
                               scene={}, interactive=interactive)
+    scene = {k: v for k, v in scene_globals(medium, options).items() if k not in PER_FRAME} \
+        if medium is not None else {}
     return Specialisation(params={k: v for k, v in values.items() if k not in interactive},
-                          scene=scene_globals(medium, options) if medium is not None else {},
-                          interactive=interactive)
+                          scene=scene, interactive=interactive)
 
 
 def render_passes(options: RenderOptions) -> tuple[str, ...]:
