@@ -117,9 +117,24 @@ def _parser() -> argparse.ArgumentParser:
                         "frame / FPS (default 24)")
     p.add_argument("--resume", action="store_true",
                    help="with --frames: skip the frames whose image is already complete")
+    p.add_argument("--layers", type=_layers, metavar="LIST",
+                   help="EXR layers beside the beauty: all, or a comma list of beams, "
+                        "surfaces, Z, transmittance (as beams.R/G/B ...; PNG and JPEG get the "
+                        "beauty only); see docs/layers.md")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     _common(p)
     return ap
+
+
+def _layers(text: str) -> tuple[str, ...]:
+    from .io.scene import LAYERS
+    names = LAYERS if text.strip() == "all" else tuple(
+        x.strip() for x in text.split(",") if x.strip())
+    bad = [x for x in names if x not in LAYERS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown layer {bad[0]!r}" if bad else "no layer "
+                                         f"named; choose from all, {', '.join(LAYERS)}")
+    return tuple(dict.fromkeys(names))
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -335,8 +350,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     _check_output(output)
     _warn_cull(args, scene)
     t0 = time.perf_counter()
-    res = scene.render(args.backend, progress=not args.quiet, debug_nan=args.debugnan,
-                       device=args.device)
+    res = scene.render(args.backend, layers=args.layers or (), progress=not args.quiet,
+                       debug_nan=args.debugnan, device=args.device)
     img = res.image
     if args.debugnan:
         import numpy as np
@@ -344,7 +359,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             print(f"{args.scene}: error: {_explain_nan(scene, res, args)}", file=sys.stderr)
             return 1
     meta = image_metadata(scene, res, args.backend, time.perf_counter() - t0)
-    write_image(output, img, meta, dtype=args.dtype)
+    write_image(output, img, meta, dtype=args.dtype, layers=res.layers)
     if not args.quiet and args.cull is not None and not scene.shader.decl.outputs_written:
         print(f"culled {res.stats.get('culled', 0)} of {res.stats.get('segments', 0)} "
               f"segments; added error <= {res.stats.get('cull_error_bound', 0.0):.3g} per "
@@ -391,7 +406,8 @@ def _render_frames(args: argparse.Namespace, ov: dict[str, Any]) -> int:
                     fps=DEFAULT_FPS if args.fps is None else args.fps, resume=args.resume,
                     overrides=ov, access=_access(args, args.scene), backend=args.backend,
                     dtype=args.dtype,
-                    render_options={"debug_nan": args.debugnan, "device": args.device},
+                    render_options={"debug_nan": args.debugnan, "device": args.device,
+                                    "layers": args.layers or ()},
                     frames_text=args.frames.strip(), quiet=args.quiet, on_scene=on_scene,
                     on_render=on_render)
     return 0

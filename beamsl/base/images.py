@@ -106,10 +106,21 @@ def _encode_srgb(a: np.ndarray, allow_nonfinite: bool, where: str) -> np.ndarray
     return np.asarray(out.get_pixels(oiio.FLOAT), dtype=np.float32).reshape(a.shape)
 
 
+def layer_channels(name: str, n: int) -> list[str]:
+    """A layer's EXR channel names as Nuke and oiiotool read them: ``name.R/G/B`` for
+    three channels, the name alone for one (``Z``)."""
+    return [f"{name}.{c}" for c in "RGB"] if n == 3 else [name]
+
+
 def write_image(path: str | os.PathLike[str], rgb: np.ndarray,
                 metadata: Mapping[str, str | int | float] | None = None,
-                dtype: str = "half", allow_nonfinite: bool = False) -> None:
+                dtype: str = "half", allow_nonfinite: bool = False,
+                layers: Mapping[str, np.ndarray] | None = None) -> None:
     """Write linear ``rgb`` (H, W, 3), or one channel (H, W[, 1]), atomically to ``path``.
+
+    ``layers`` (EXR only; other formats get the beauty alone): more (H, W, 3) or (H, W)
+    images by name, written after the beauty's channels as ``name.R``, ``name.G``,
+    ``name.B`` (or ``name``); a layer named ``Z`` may hold +inf (no surface).
 
     ``.exr``: linear, ``dtype`` "half" (values beyond +-65504 are an error) or "float";
     metadata become attributes ``beamsl:<key>`` of their own type.  ``.png``, ``.jpg``,
@@ -137,8 +148,29 @@ def write_image(path: str | os.PathLike[str], rgb: np.ndarray,
                                   f"from Python", where)
     else:
         pixel_type = "uint8"
+    names: list[str] = []
+    if fmt == "exr" and layers:
+        extra = []
+        for name, img in layers.items():
+            if not isinstance(name, str) or not name.replace("_", "a").isalnum():
+                raise BeamslError(f"layer name {name!r} must be letters, digits and _", where)
+            la = _as_pixels(img, f"{where} (layer {name})")
+            if la.shape[:2] != a.shape[:2]:
+                raise BeamslError(f"layer {name!r} is {la.shape[1]}x{la.shape[0]}, the image "
+                                  f"{a.shape[1]}x{a.shape[0]}", where)
+            check = np.where(la == np.inf, 0.0, la) if name == "Z" else la
+            if not allow_nonfinite:
+                _check_finite(check, f"{where} (layer {name})")
+            if dtype == "half" and (np.abs(check) > HALF_MAX).any():
+                raise BeamslError(f"layer {name!r} overflows half precision (max "
+                                  f"{HALF_MAX:g}); write 32-bit floats (--float)", where)
+            extra.append(la)
+            names += layer_channels(name, la.shape[2])
+        a = np.ascontiguousarray(np.concatenate([a, *extra], axis=2))
     h, w, c = a.shape
     spec = _spec(w, h, c, pixel_type, metadata, where)
+    if names:
+        spec.channelnames = (("R", "G", "B") if c - len(names) == 3 else ("Y",)) + tuple(names)
     if fmt != "exr":
         a = _encode_srgb(a, allow_nonfinite, where)
         spec.attribute("oiio:ColorSpace", SRGB_SPACE)

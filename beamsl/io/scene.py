@@ -55,6 +55,13 @@ _KEYS: dict[str, Collection[str]] = {
 }
 
 
+# the compositing layers a render can write beside the beauty (docs/layers.md): the beams'
+# fog, the lit surfaces, camera-space depth to the nearest surface (inf: none), and the
+# medium's transmittance along each camera ray (beauty + plate * transmittance composites)
+LAYERS = ("beams", "surfaces", "Z", "transmittance")
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
 @dataclass
 class Scene:
     """A shader, its parameter values, beams, camera, medium, textures and options.
@@ -83,8 +90,14 @@ class Scene:
         at the camera's depth image, whichever is nearer."""
         return stop_camera_rays(self.camera, self.occluders)
 
-    def render(self, backend: str = "opencl", **overrides: Any) -> RenderResult:
-        """Render this scene; ``overrides`` replace RenderOptions fields."""
+    def render(self, backend: str = "opencl", layers: Collection[str] = (),
+               **overrides: Any) -> RenderResult:
+        """Render this scene; ``overrides`` replace RenderOptions fields; ``layers`` (of
+        LAYERS) are returned in the result's ``layers`` as well as summed in its image."""
+        unknown = [x for x in layers if x not in LAYERS]
+        if unknown:
+            raise BeamslError(f"unknown layer {unknown[0]!r} (layers: {', '.join(LAYERS)})",
+                              self.path)
         opts = self.options
         if overrides:
             opts = RenderOptions(**{**vars(self.options), **overrides})
@@ -92,17 +105,37 @@ class Scene:
             check_image_size(self.camera.width, self.camera.height, backend,
                              self.camera.depth is not None, self.path,
                              "camera.width x camera.height")
-        res = render(self.shader, self.beams, self.render_camera(), self.medium, self.params,
+        camera = self.render_camera()
+        res = render(self.shader, self.beams, camera, self.medium, self.params,
                      self.textures, opts, backend, access=self.access, base_dir=self.base_dir)
-        if self.occluders is None or not len(self.occluders):
-            return res
-        t0 = time.perf_counter()
-        surf = shade_surfaces(self.camera, self.occluders, self.lights, self.medium,
-                              samples=self.surface_samples)
-        image = (res.image + surf.radiance).astype(res.image.dtype)
-        stats = {**res.stats, "surface_pixels": int(surf.hit.sum()),
-                 "surfaces_s": time.perf_counter() - t0}
-        return RenderResult(image, stats)
+        image, stats = res.image, res.stats
+        surfaces = np.zeros(image.shape)
+        if self.occluders is not None and len(self.occluders):
+            t0 = time.perf_counter()
+            surf = shade_surfaces(self.camera, self.occluders, self.lights, self.medium,
+                                  samples=self.surface_samples)
+            surfaces = surf.radiance
+            image = (image + surfaces).astype(image.dtype)
+            stats = {**stats, "surface_pixels": int(surf.hit.sum()),
+                     "surfaces_s": time.perf_counter() - t0}
+        out: dict[str, np.ndarray] = {}
+        for name in LAYERS:
+            if name not in layers:
+                continue
+            if name == "beams":
+                out[name] = res.image
+            elif name == "surfaces":
+                out[name] = surfaces.astype(np.float32)
+            elif name == "Z":
+                z = np.asarray(camera.depth, dtype=np.float64) if camera.depth is not None \
+                    else np.full((camera.height, camera.width), np.inf)
+                out[name] = np.where(z >= _F32_MAX, np.inf, z).astype(np.float32)
+            else:  # transmittance: along each camera ray to where it ends
+                dirs = camera.ray_directions().reshape(-1, 3)
+                eye = np.broadcast_to(np.asarray(camera.position, np.float64), dirs.shape)
+                t = self.medium.transmittance(eye, dirs, camera.ray_tmax().reshape(-1))
+                out[name] = t.reshape(camera.height, camera.width, 3).astype(np.float32)
+        return RenderResult(image, stats, out)
 
 
 # -- reading and plain data ----------------------------------------------------------------
@@ -698,4 +731,4 @@ def _traced_beams(spec: dict[str, Any], key: str, where: str, world: _World) -> 
                              seed=int(spec.get("seed", 0)))
 
 
-__all__ = ["Scene", "load_scene", "scene_from_dict", "validate_scene"]
+__all__ = ["LAYERS", "Scene", "load_scene", "scene_from_dict", "validate_scene"]

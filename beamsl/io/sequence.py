@@ -437,7 +437,10 @@ def _render_one(scene: Any, frame: int, t: float, fps: float, text: str, path: s
         on_render(frame, scene, res)
     meta = {**image_metadata(scene, res, backend, seconds), "frame": int(frame),
             "time": float(t), "fps": float(fps), "frames": text}
-    write(path, res.image, meta, dtype=dtype)
+    if res.layers:
+        write(path, res.image, meta, dtype=dtype, layers=res.layers)
+    else:
+        write(path, res.image, meta, dtype=dtype)
 
 
 __all__ = ["DEFAULT_FPS", "FrameResult", "MAX_FRAME", "MAX_FRAMES", "check_pattern",

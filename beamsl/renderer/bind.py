@@ -98,6 +98,8 @@ class RenderResult:
 
     image: np.ndarray
     stats: dict[str, Any] = field(default_factory=dict)
+    # compositing layers by name (beamsl.io.scene.LAYERS), when asked for
+    layers: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class BoundTexture:

@@ -171,8 +171,9 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     out = np.zeros((H, W, 3), dtype=np.float32)
     out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, out.nbytes)
     f, r, u = camera.basis()
-    depth_buf = _upload(ctx, np.asarray(tmax, dtype=np.float32).reshape(-1) if has_depth
-                        else np.zeros(1, np.float32))
+    with np.errstate(over="ignore"):  # ray ends past float32's range: unbounded (inf)
+        tmax32 = np.asarray(tmax, dtype=np.float32).reshape(-1)
+    depth_buf = _upload(ctx, tmax32 if has_depth else np.zeros(1, np.float32))
     beams_dev = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=beam_buf)
     ids_dev = _upload(ctx, ids)
     cam_pos = [np.float32(x) for x in camera.position]
