@@ -10,7 +10,7 @@ import pytest
 
 import beamsl
 from beamsl.generation.lights import PointLight, RectLight, SpotLight
-from beamsl.generation.occluders import Occluders
+from beamsl.generation.occluders import Occluders, stop_camera_rays
 from beamsl.shading.surfaces import shade_surfaces
 
 LIGHT = np.array([0.0, 3.0, 0.0])
@@ -137,3 +137,64 @@ def test_scene_renders_fog_floor_and_shadow(tmp_path) -> None:
     err = np.linalg.norm((full - fog)[floor] - ref[floor]) / np.linalg.norm(ref[floor])
     assert err < 1e-6, err  # the fog image is float32
     assert fog[floor].sum() > 0  # the fog in front of the floor is there too
+
+
+def test_spot_over_floor_fog_and_floor_converge_to_the_quadrature() -> None:
+    """The whole image of a spot over a floor in fog (beams from 1e6 photons ending on the
+    floor, camera rays ending there too, the lit floor added) against the float64
+    quadrature of the fog up to the floor (tests/reference.py) plus the floor's closed
+    form: < 1 % relative L2."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from reference import light_single_scatter
+    from beamsl.generation.lights import emit_photons
+    from beamsl.generation.photons import trace_photons
+
+    box = ((-4.0, -1.0, -4.0), (4.0, 4.0, 4.0))
+    sigma_s, sigma_a = np.array([0.1, 0.08, 0.06]), 0.02
+    med = beamsl.Medium(sigma_s=sigma_s, sigma_a=sigma_a, phase="hg", g=0.3, bounds=box)
+    spot = SpotLight([0, 3.5, 0], [0, -1, 0], intensity=[20, 18, 16], cutoff_angle=25,
+                     beam_width=18)
+    occ = Occluders()
+    occ.add_plane([0, 0, 0], [0, 1, 0], albedo=0.5)
+    # the light is just above the frame (its 1/d^2 peak would dominate the norm)
+    cam = beamsl.Camera(position=(0, 1.5, 6), look_at=(0, 0.8, 0), fov=40, width=64,
+                        height=36)
+    count = 1_000_000
+    photons = emit_photons([spot], count, seed=3, bounds=box)
+    per_sr = count / float(np.mean(spot.power(box)) / np.mean(spot.intensity))
+    radius = 0.045 * (per_sr / 1e4) ** -0.3  # benchmarks/lights.py's rule
+    beams = trace_photons(photons, med, bounds=box, occluders=occ, max_depth=2,
+                          radius=radius, seed=3)
+    stopped = stop_camera_rays(cam, occ)
+    fog = beamsl.render(beamsl.compile("shader physical() { }"), beams, stopped, med).image
+    image = fog + shade_surfaces(cam, occ, [spot], med).radiance
+    # the reference: the quadrature's fog along each ray up to the floor, plus the floor
+    dirs = cam.ray_directions()
+    eye = np.asarray(cam.position, dtype=np.float64)
+    t_floor = np.where(dirs[..., 1] < 0, -eye[1] / np.minimum(dirs[..., 1], -1e-300), np.inf)
+    ref_fog = light_single_scatter(eye, dirs, t_floor, spot, sigma_s, np.full(3, sigma_a),
+                                   ("hg", 0.3), box)
+    flat = dirs.reshape(-1, 3)
+    hit = np.isfinite(t_floor.reshape(-1))
+    x = eye + t_floor.reshape(-1)[hit, None] * flat[hit]
+    to_l = spot.position - x
+    dist = np.linalg.norm(to_l, axis=1)
+    w = to_l / dist[:, None]
+    theta = np.degrees(np.arccos(np.clip(w[:, 1], -1, 1)))
+    f = np.where(theta <= 18, 1.0, np.where(theta < 25, (25 - theta) / 7, 0.0))
+    sigma_t = sigma_s + sigma_a
+    floor = np.zeros((len(flat), 3))
+    # the light is inside the box: its path to the floor is all inside; the eye's from z = 4
+    t_in = (eye[2] - 4.0) / -flat[hit, 2]
+    floor[hit] = (0.5 / math.pi * spot.intensity * (f * w[:, 1] / dist ** 2)[:, None]
+                  * np.exp(-sigma_t * dist[:, None])
+                  * np.exp(-sigma_t * (t_floor.reshape(-1)[hit] - t_in)[:, None]))
+    ref = ref_fog + floor.reshape(ref_fog.shape)
+    err = np.linalg.norm(image - ref) / np.linalg.norm(ref)
+    err_fog = np.linalg.norm(fog - ref_fog) / np.linalg.norm(ref_fog)
+    print(f"spot over a floor, 1e6 photons, r = {radius:.4f}: rel L2 {err:.3%} (fog alone "
+          f"{err_fog:.3%}; the floor is {np.linalg.norm(floor) / np.linalg.norm(ref):.0%} "
+          "of the image's norm)")
+    assert err < 0.01 and err_fog < 0.01
