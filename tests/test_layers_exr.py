@@ -72,3 +72,31 @@ def test_a_bad_layer_name_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -
         main(["render", "x.json", "--layers", "beams,fog", "-o", "x.exr"])
     assert err.value.code == 2
     assert "unknown layer 'fog'" in capsys.readouterr().err
+
+
+def test_group_layers_sum_to_the_beauty(tmp_path: Path) -> None:
+    """One layer per light group (fog of the beams its lights traced, surface light of its
+    lights); together they are the beauty."""
+    (tmp_path / "p.bsl").write_text("shader physical() { }")
+    scene = {"shader": "p.bsl",
+             "camera": {"position": [0, 1.5, 6], "look_at": [0, 0.8, 0], "fov": 50,
+                        "width": 48, "height": 27},
+             "medium": {"sigma_s": 0.1, "sigma_a": 0.02, "bounds": [[-4, -1, -4], [4, 4, 4]]},
+             "lights": [{"type": "spot", "position": [-1, 3, 0], "direction": [0, -1, 0],
+                         "intensity": [10, 5, 2], "group": "key"},
+                        {"type": "spot", "position": [1, 3, 0], "direction": [0, -1, 0],
+                         "intensity": [2, 5, 10], "group": "rim light"},
+                        {"type": "point", "position": [0, 2, 2], "intensity": 0.5}],
+             "occluders": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0]}],
+             "beams": {"generator": "lights", "count": 20000, "radius": 0.05, "max_depth": 3}}
+    (tmp_path / "s.json").write_text(json.dumps(scene))
+    out = tmp_path / "g.exr"
+    assert main(["render", str(tmp_path / "s.json"), "--layers", "groups", "--float",
+                 "--quiet", "-o", str(out)]) == 0
+    ch = _channels(out)
+    groups = [_rgb(ch, g) for g in ("group_key", "group_rim_light", "group_default")]
+    beauty = _rgb(ch, "")
+    assert np.allclose(sum(groups), beauty, rtol=1e-5, atol=1e-6)
+    # the key light is warm, the rim light cool
+    key, rim = (g.reshape(-1, 3).sum(axis=0) for g in groups[:2])
+    assert key[0] > 2 * key[2] and rim[2] > 2 * rim[0]

@@ -56,9 +56,10 @@ _KEYS: dict[str, Collection[str]] = {
 
 
 # the compositing layers a render can write beside the beauty (docs/layers.md): the beams'
-# fog, the lit surfaces, camera-space depth to the nearest surface (inf: none), and the
-# medium's transmittance along each camera ray (beauty + plate * transmittance composites)
-LAYERS = ("beams", "surfaces", "Z", "transmittance")
+# fog, the lit surfaces, camera-space depth to the nearest surface (inf: none), the
+# medium's transmittance along each camera ray (beauty + plate * transmittance composites),
+# and "groups": one layer per light group, its beams' fog and its lights' surface light
+LAYERS = ("beams", "surfaces", "Z", "transmittance", "groups")
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
@@ -130,12 +131,51 @@ class Scene:
                 z = np.asarray(camera.depth, dtype=np.float64) if camera.depth is not None \
                     else np.full((camera.height, camera.width), np.inf)
                 out[name] = np.where(z >= _F32_MAX, np.inf, z).astype(np.float32)
-            else:  # transmittance: along each camera ray to where it ends
+            elif name == "transmittance":  # along each camera ray to where it ends
                 dirs = camera.ray_directions().reshape(-1, 3)
                 eye = np.broadcast_to(np.asarray(camera.position, np.float64), dirs.shape)
                 t = self.medium.transmittance(eye, dirs, camera.ray_tmax().reshape(-1))
                 out[name] = t.reshape(camera.height, camera.width, 3).astype(np.float32)
+            else:
+                out.update(self._group_layers(camera, opts, backend))
         return RenderResult(image, stats, out)
+
+    def _group_layers(self, camera: Camera, opts: RenderOptions, backend: str
+                      ) -> dict[str, np.ndarray]:
+        """``group_NAME`` for each light group: the fog of the beams its lights traced and
+        the surface light of its lights (``group_default``: the unnamed group, which also
+        holds beams no light traced)."""
+        groups = sorted({light.group for light in self.lights} | {""})
+        names: dict[str, str] = {}
+        for g in groups:
+            layer = "group_" + (re.sub(r"\W", "_", g, flags=re.ASCII) if g else "default")
+            if layer in names:
+                raise BeamslError(f"light groups {names[layer]!r} and {g!r} both make layer "
+                                  f"'{layer}': rename one", self.path)
+            names[layer] = g
+        source = self._beam_lights()
+        out: dict[str, np.ndarray] = {}
+        for layer, g in names.items():
+            mine = [i for i, light in enumerate(self.lights) if light.group == g]
+            keep = np.isin(source, mine) | ((source < 0) if g == "" else False)
+            fog = render(self.shader, self.beams.subset(np.flatnonzero(keep)), camera,
+                         self.medium, self.params, self.textures, opts, backend,
+                         access=self.access, base_dir=self.base_dir).image.astype(np.float64)
+            if self.occluders is not None and len(self.occluders):
+                fog = fog + shade_surfaces(self.camera, self.occluders,
+                                           [self.lights[i] for i in mine], self.medium,
+                                           samples=self.surface_samples).radiance
+            out[layer] = fog.astype(np.float32)
+        return out
+
+    def _beam_lights(self) -> np.ndarray:
+        """Each beam's light (index into ``lights``; -1: no light traced it), straight beams
+        then curves."""
+        b = self.beams
+        parts = [b.attributes.get("light", np.full(b.n_straight, -1.0))]
+        if b.curves is not None:
+            parts.append(b.curves.attributes.get("light", np.full(len(b.curves), -1.0)))
+        return np.concatenate(parts).astype(np.int64)
 
 
 # -- reading and plain data ----------------------------------------------------------------
