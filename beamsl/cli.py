@@ -119,7 +119,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --frames: skip the frames whose image is already complete")
     p.add_argument("--layers", type=_layers, metavar="LIST",
                    help="EXR layers beside the beauty: all, or a comma list of beams, "
-                        "surfaces, Z, transmittance, groups (one per light group; as "
+                        "surfaces, direct, indirect, Z, transmittance, groups (one per light "
+                        "group; as "
                         "beams.R/G/B ...; PNG and JPEG get the beauty only); see "
                         "docs/layers.md")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")

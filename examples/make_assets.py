@@ -1,5 +1,6 @@
 """Regenerates the examples' assets: the colour ramp texture, the spiral beam file, the
-door crack's polylines (OBJ) and Figure 1's spiral and flower curves (USD).
+door crack's polylines (OBJ), Figure 1's spiral and flower curves (USD) and Figure 7's
+teapot-like mesh (OBJ).
 
     python examples/make_assets.py
 """
@@ -111,8 +112,32 @@ def figure1_curves(seed: int = 5) -> None:
     stage.GetRootLayer().Save()
 
 
+def teapot() -> None:
+    """A teapot-like mesh for Figure 7, from trimesh's primitives: a body of revolution
+    (the Utah teapot's profile, roughly), a lid knob, a spout and a handle."""
+    import trimesh
+    from trimesh import creation
+    # body profile (radius, height) from the base up to the lid, revolved about y
+    prof = np.array([[0.0, 0.0], [0.55, 0.0], [0.75, 0.15], [0.85, 0.4], [0.8, 0.65],
+                     [0.6, 0.85], [0.35, 0.92], [0.0, 0.95]])
+    body = creation.revolve(prof, sections=48)
+    body.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
+    knob = creation.icosphere(subdivisions=2, radius=0.1)
+    knob.apply_translation([0, 1.0, 0])
+    spout = creation.cylinder(radius=0.09, height=0.7, sections=16)
+    spout.apply_transform(trimesh.transformations.rotation_matrix(np.radians(55), [0, 0, 1]))
+    spout.apply_translation([-0.95, 0.55, 0])
+    handle = creation.torus(major_radius=0.3, minor_radius=0.06, major_sections=32,
+                            minor_sections=12)
+    handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+    handle.apply_translation([0.85, 0.5, 0])
+    mesh = trimesh.util.concatenate([body, knob, spout, handle])
+    mesh.export(HERE / "figure7" / "teapot.obj")
+
+
 if __name__ == "__main__":
     ramp()
     spirals()
     door_crack()
     figure1_curves()
+    teapot()

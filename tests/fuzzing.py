@@ -778,6 +778,13 @@ def _tiny_render(shader: Any, beams: Any | None = None, *, backend: str = "inter
         return f"accepted; interpreter render skipped ({loop_trips(shader)} loop trips)"
     fx = fixture()
     tex = {"ramp": str(fx.ramp), **(textures or {})}
+    if shader.result.kind.runner == "generate":  # a generator: make beams, then render them
+        from beamsl.generation.emitters import CurveEmitter
+        from beamsl.generation.procedural import generate
+        parts = CurveEmitter([[0, 0, 0], [0.5, 0.3, 0], [1, 0, 0.2]], [0, 3]).emit(5, seed=1)
+        made = generate(shader, parts, vertices=2 if len(shader.name) % 2 else 1,
+                        textures=tex, medium=fx.medium, backend=backend)
+        return f"generated {len(made)} beams ({backend})"
     res = beamsl.render(shader, fx.beams if beams is None else beams, fx.camera, fx.medium,
                         textures=tex, backend=backend)
     finite = bool(np.isfinite(res.image).all())
@@ -908,7 +915,7 @@ EXAMPLES = ("spot_fog", "figure4", "figure5", "revival")
 # own, so the inputs of the others, and the long run's recorded ids, stay as they were)
 LIGHT_EXAMPLES = ("sphere_shadow", "lit_box")
 # scenes whose beams come from generator shaders on emitters (the "scene+generators" kind)
-GENERATOR_EXAMPLES = ("door_crack", "torch", "figure1")
+GENERATOR_EXAMPLES = ("door_crack", "torch", "figure1")  # figure7's beam light is slow
 PATH_TRICKS = ["/dev/zero", "../../etc/passwd", "/etc/passwd", "a\nb", "*/", "d*/x", "",
                ".", "/", "\u00e9", "\ud800", "x" * 10000, "/proc/self/mem", "scene.json.",
                "~/x", "\x00", "C:\\x", "ramp.png", "spirals.npz", "physical.bsl", "crack.obj",

@@ -226,7 +226,7 @@ def test_cli_check_info_compile(tmp_path: Path) -> None:
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
-@pytest.mark.parametrize("name", ["door_crack", "torch", "figure1"])
+@pytest.mark.parametrize("name", ["door_crack", "torch", "figure1", "figure7"])
 def test_example_generators_kernel_matches_interpreter(name: str) -> None:
     """The examples' generators, as their scenes run them, in both backends."""
     from beamsl.base.inputs import UNCONFINED
@@ -334,3 +334,20 @@ generator fall()
             assert (np.abs(ends[:, 1] - 0.5) < 1e-9).sum() > 200
         else:
             assert b.curves.vertices[:, 1].min() < 0.4  # through the floor
+
+
+def test_a_generator_cannot_render(tmp_path: Path) -> None:
+    """A generator where a render shader belongs is refused, naming where, not a
+    traceback: from Python, and as a scene's 'shader'."""
+    gen = beamsl.compile(SPARKS, filename="sparks.bsl")
+    cam = beamsl.Camera(width=8, height=6)
+    with pytest.raises(BeamslError, match="is a generator, which makes beams") as err:
+        beamsl.render(gen, beamsl.Beams(), cam)
+    assert err.value.where == "sparks.bsl:2:1"
+    (tmp_path / "sparks.bsl").write_text(SPARKS)
+    (tmp_path / "s.json").write_text(json.dumps({
+        "shader": "sparks.bsl", "camera": {"width": 8, "height": 6},
+        "beams": {"generator": "shader", "shader": "sparks.bsl", "count": 3,
+                  "emitter": {"type": "points", "points": [[0, 0, 0]]}}}))
+    with pytest.raises(BeamslError, match="s.json: shader: 'sparks'"):
+        beamsl.load_scene(tmp_path / "s.json")

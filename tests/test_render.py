@@ -83,7 +83,7 @@ def _small(scene: beamsl.Scene, beams: int) -> beamsl.Scene:
 
 
 @pytest.mark.parametrize("name", ["spot_fog", "figure4", "figure5", "revival", "door_crack",
-                                  "torch", "figure1"])
+                                  "torch", "figure1", "figure7"])
 def test_example_scenes_opencl_matches_interpreter(name: str) -> None:
     scene = _small(beamsl.load_scene(EXAMPLES / name / "scene.json"), 200)
     a = scene.render().image

@@ -100,7 +100,7 @@ def run_generator(shader: Shader, particles: Particles, *, vertices: int = 1, se
     options = RenderOptions(time=time, frame=frame)
     medium = medium or Medium()
     binding = bind(shader, medium, params, textures, options, access=access,
-                   base_dir=base_dir)
+                   base_dir=base_dir, render_kind=False)
     scene = _scene(medium, options, n, vertices, seed)
     attrs = [(p.name, p.symbol.type.is_triple) for p in shader.decl.params
              if p.is_attribute and p.symbol is not None]

@@ -32,7 +32,7 @@ from ..renderer.camera import Camera, check_image_size
 from ..renderer.medium import Medium
 from ..renderer.render import render
 from ..renderer.texture import load_texture
-from ..shading.surfaces import shade_surfaces
+from ..shading.surfaces import BeamLight, shade_surfaces
 from .scene_schema import (LIGHT, LIGHTS_GENERATOR, MAX_LIST, OCCLUDER, SCENE_SCHEMA,
                            SHADER_GENERATOR,
                            SPOT_GENERATOR, describe, validator)
@@ -56,10 +56,10 @@ _KEYS: dict[str, Collection[str]] = {
 
 
 # the compositing layers a render can write beside the beauty (docs/layers.md): the beams'
-# fog, the lit surfaces, camera-space depth to the nearest surface (inf: none), the
+# fog, the lit surfaces (direct from the lights + indirect from the beams), camera-space depth to the nearest surface (inf: none), the
 # medium's transmittance along each camera ray (beauty + plate * transmittance composites),
 # and "groups": one layer per light group, its beams' fog and its lights' surface light
-LAYERS = ("beams", "surfaces", "Z", "transmittance", "groups")
+LAYERS = ("beams", "surfaces", "direct", "indirect", "Z", "transmittance", "groups")
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
@@ -85,6 +85,7 @@ class Scene:
     occluders: Occluders | None = field(default=None, repr=False)
     lights: list[Light] = field(default_factory=list, repr=False)
     surface_samples: int = 16
+    beam_light: BeamLight | None = None  # the beams light the surfaces too
 
     def render_camera(self) -> Camera:
         """The camera whose rays the render traces: ending at the occluders' surfaces and
@@ -110,12 +111,13 @@ class Scene:
         res = render(self.shader, self.beams, camera, self.medium, self.params,
                      self.textures, opts, backend, access=self.access, base_dir=self.base_dir)
         image, stats = res.image, res.stats
-        surfaces = np.zeros(image.shape)
+        surfaces = direct = indirect = np.zeros(image.shape)
         if self.occluders is not None and len(self.occluders):
             t0 = time.perf_counter()
             surf = shade_surfaces(self.camera, self.occluders, self.lights, self.medium,
-                                  samples=self.surface_samples)
-            surfaces = surf.radiance
+                                  samples=self.surface_samples, beams=self.beams,
+                                  beam_light=self.beam_light)
+            surfaces, direct, indirect = surf.radiance, surf.direct, surf.indirect
             image = (image + surfaces).astype(image.dtype)
             stats = {**stats, "surface_pixels": int(surf.hit.sum()),
                      "surfaces_s": time.perf_counter() - t0}
@@ -125,8 +127,9 @@ class Scene:
                 continue
             if name == "beams":
                 out[name] = res.image
-            elif name == "surfaces":
-                out[name] = surfaces.astype(np.float32)
+            elif name in ("surfaces", "direct", "indirect"):
+                out[name] = {"surfaces": surfaces, "direct": direct,
+                             "indirect": indirect}[name].astype(np.float32)
             elif name == "Z":
                 z = np.asarray(camera.depth, dtype=np.float64) if camera.depth is not None \
                     else np.full((camera.height, camera.width), np.inf)
@@ -507,6 +510,11 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
                for n, i in enumerate(inc if isinstance(inc, list) else [inc])]
     defines = {k: str(v) for k, v in d.get("defines", {}).items()}
     shader = compile(shader_path, defines=defines, include=include, access=access)
+    if shader.result.kind.runner != "render":
+        raise BeamslError(f"shader: '{shader.name}' ({shown_path(shader_path)}) is a "
+                          f"{shader.decl.kind}, which makes beams; the scene's 'shader' "
+                          "renders them ('shader NAME(...) { ... }'); a generator goes in "
+                          "'beams' as {\"generator\": \"shader\", \"shader\": ...}", where)
     params = dict(d.get("params", {}))
     try:
         resolve_params(shader, params)
@@ -547,9 +555,12 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
         # read-only share does not write beside it; a confined scene (someone else's)
         # does not choose where anything is written
         output = None if access.confined else str(Path.cwd() / output)
+    surf = d.get("surfaces", {})
+    beam_light = BeamLight(**surf["beam_light"]) if "beam_light" in surf else None
     return Scene(shader, beams, camera, medium, params, textures, options, output, where,
                  access=access, base_dir=str(base), occluders=world.occluders,
-                 lights=world.lights)
+                 lights=world.lights, surface_samples=int(surf.get("samples", 16)),
+                 beam_light=beam_light)
 
 
 def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,

@@ -351,6 +351,25 @@ SCENE_SCHEMA: dict[str, Any] = {
         "occluders": {"type": "array", "items": OCCLUDER, "minItems": 1,
                       "maxItems": MAX_LIST, "description": "surfaces where beams end and "
                       "photons bounce (docs/occluders.md)"},
+        "surfaces": {
+            "type": "object", "additionalProperties": False,
+            "description": "how the `occluders` a camera sees are shaded (docs/surfaces.md)",
+            "properties": {
+                "samples": _integer(1, 4096, "points a pixel on each area light",
+                                    default=16),
+                "beam_light": {
+                    "type": "object", "additionalProperties": False,
+                    "description": "the beams light the surfaces too (point-based, "
+                                   "docs/pbgi.md)",
+                    "properties": {
+                        "spacing": _number(1e-4, description="distance between the points "
+                                           "each beam is sampled at", default=0.05),
+                        "theta": _number(0.0, 2.0, default=0.3, description="the cluster "
+                                         "tree's opening angle (0: every point exactly)"),
+                        "shadows": {"type": "boolean", "default": True,
+                                    "description": "shadow rays to the clusters"},
+                        "gain": _number(0.0, description="scales the beams' light on "
+                                        "surfaces (1: physically based)", default=1.0)}}}},
         "textures": {
             "type": "object",
             "propertyNames": {"minLength": 1, "maxLength": MAX_TEXT, "format": "text"},

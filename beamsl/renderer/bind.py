@@ -313,10 +313,23 @@ def segment_attributes(shader: Shader, seg: Any) -> dict[str, np.ndarray]:
     return out
 
 
+def check_renders(shader: Shader) -> None:
+    """Refuse a shader whose kind does not render beams (a generator makes them)."""
+    kind = shader.result.kind
+    if kind.runner != "render":
+        raise BeamslError(f"'{shader.name}' is a {kind.name}, which makes beams: rendering "
+                          f"needs a render shader ('shader NAME(...) {{ ... }}'); a generator "
+                          f"runs from a scene's beams ('generator': 'shader', "
+                          f"docs/generators.md)",
+                          f"{shader.decl.span.file}:{shader.decl.span.line}:"
+                          f"{shader.decl.span.col}")
+
+
 def kernel_source(shader: Shader, values: Mapping[str, Any], medium: Medium,
                   options: RenderOptions) -> KernelSource:
     """The render kernel for these parameter values (``resolve_params``), medium and
     options: the one the OpenCL backend builds."""
+    check_renders(shader)
     return shader.kernel(specialisation(shader, values, medium, options), lanes=options.lanes,
                          tile=options.tile, passes=render_passes(options),
                          all_pairs=not options.binning, debug_nan=options.debug_nan,
@@ -355,10 +368,15 @@ class Binding:
 def bind(shader: Shader, medium: Medium | None = None, params: Mapping[str, Any] | None = None,
          textures: Mapping[str, Any] | None = None, options: RenderOptions | None = None, *,
          access: FileAccess = UNCONFINED,
-         base_dir: str | os.PathLike[str] | None = None) -> Binding:
+         base_dir: str | os.PathLike[str] | None = None, render_kind: bool = True
+         ) -> Binding:
     """Bind ``shader`` to a scene: parameters validated and completed from their defaults,
-    textures loaded (``access``/``base_dir``: see resolve_textures)."""
+    textures loaded (``access``/``base_dir``: see resolve_textures); unless
+    ``render_kind`` is off (a generator's binding), a shader that does not render is
+    refused."""
     options = options or RenderOptions()
+    if render_kind:
+        check_renders(shader)
     values = resolve_params(shader, params)
     tex = resolve_textures(shader, textures, values, access=access, base_dir=base_dir)
     return Binding(shader, values, tex, medium or Medium(), options)

@@ -23,6 +23,7 @@ from ..base.diagnostics import BeamslError
 from ..generation.lights import Light
 from ..generation.occluders import Occluders
 from ..generation.sampling import unit_samples
+from ..renderer.beams import Beams
 from ..renderer.camera import Camera
 from ..renderer.medium import Medium
 
@@ -32,17 +33,37 @@ MAX_SAMPLES = 4096
 
 @dataclass
 class SurfaceImage:
-    """The surface term (H, W, 3) float64, which pixels see a surface, and its depth
-    along each camera ray (inf where none)."""
+    """The surface terms (H, W, 3) float64: ``direct`` from the lights, ``indirect`` from
+    the beams (zero unless asked for); which pixels see a surface, and its distance along
+    each camera ray (inf where none)."""
 
-    radiance: np.ndarray
+    direct: np.ndarray
+    indirect: np.ndarray
     hit: np.ndarray
     t: np.ndarray
 
+    @property
+    def radiance(self) -> np.ndarray:
+        return self.direct + self.indirect
+
+
+@dataclass
+class BeamLight:
+    """How beams light surfaces (docs/pbgi.md): sample spacing along the beams, the
+    cluster tree's opening angle, shadow rays to the clusters, and a gain."""
+
+    spacing: float = 0.05
+    theta: float = 0.3
+    shadows: bool = True
+    gain: float = 1.0
+
 
 def shade_surfaces(camera: Camera, occluders: Occluders | None, lights: Sequence[Light],
-                   medium: Medium, *, samples: int = 16, seed: int = 0) -> SurfaceImage:
-    """The radiance the surfaces seen by ``camera`` send it, through ``medium``."""
+                   medium: Medium, *, samples: int = 16, seed: int = 0,
+                   beams: Beams | None = None, beam_light: BeamLight | None = None
+                   ) -> SurfaceImage:
+    """The radiance the surfaces seen by ``camera`` send it, through ``medium``: lit by
+    ``lights``, and with ``beam_light`` by ``beams`` too."""
     if isinstance(samples, bool) or not isinstance(samples, int) or \
             not 1 <= samples <= MAX_SAMPLES:
         raise BeamslError(f"'samples' must be an integer in 1..{MAX_SAMPLES}, got "
@@ -50,42 +71,61 @@ def shade_surfaces(camera: Camera, occluders: Occluders | None, lights: Sequence
     h, w = camera.height, camera.width
     dirs = camera.ray_directions().reshape(-1, 3)
     tmax = camera.ray_tmax().reshape(-1)
-    out = np.zeros((h * w, 3))
+    direct = np.zeros((h * w, 3))
+    indirect = np.zeros((h * w, 3))
     t_hit = np.full(h * w, np.inf)
+    hit = np.zeros(h * w, bool)
     if occluders is None or not len(occluders):
-        return SurfaceImage(out.reshape(h, w, 3), np.zeros((h, w), bool), t_hit.reshape(h, w))
+        return SurfaceImage(direct.reshape(h, w, 3), indirect.reshape(h, w, 3),
+                            hit.reshape(h, w), t_hit.reshape(h, w))
     eye = np.asarray(camera.position, dtype=np.float64)
     origin = np.broadcast_to(eye, dirs.shape)
     hits = occluders.intersect(origin, dirs, tmax)
     seen = np.flatnonzero(hits.surface >= 0)
     t_hit[seen] = hits.t[seen]
-    if len(seen) and lights:
+    hit[seen] = True
+    if len(seen):
         d = dirs[seen]
         x = eye + hits.t[seen, None] * d
         n = hits.normal[seen]
         n = np.where((np.einsum("ij,ij->i", n, d) > 0.0)[:, None], -n, n)  # face the eye
-        direct = np.zeros((len(seen), 3))
-        for k, light in enumerate(lights):
-            count = 1 if type(light).__name__ in DELTA_LIGHTS else samples
-            # each pixel's points: one stratified (Sobol') set, shifted by a random offset a
-            # pixel (Cranley-Patterson), so neighbouring pixels' errors do not line up
-            points = unit_samples(count, 2, seed + 7919 * k)
-            shift = unit_samples(len(seen), 2, seed + 7919 * k + 1, "random")
-            for s in range(count):
-                w_l, dist, e = light.illuminate(x, (points[s] + shift) % 1.0)
-                cos = np.einsum("ij,ij->i", n, w_l)
-                live = np.flatnonzero((cos > 0.0) & (e.max(axis=1) > 0.0))
-                if not len(live):
-                    continue
-                shadow = occluders.intersect(x[live], w_l[live], dist[live])
-                lit = live[shadow.surface < 0]
-                trans = medium.transmittance(x[lit], w_l[lit], dist[lit])
-                direct[lit] += e[lit] * cos[lit, None] * trans / count
-        eye_t = medium.transmittance(origin[seen], d, hits.t[seen])
-        out[seen] = eye_t * hits.albedo[seen] / math.pi * direct
-    hit = np.zeros(h * w, bool)
-    hit[seen] = True
-    return SurfaceImage(out.reshape(h, w, 3), hit.reshape(h, w), t_hit.reshape(h, w))
+        # what leaves the surface towards the eye, per unit irradiance
+        to_eye = medium.transmittance(origin[seen], d, hits.t[seen]) * hits.albedo[seen] \
+            / math.pi
+        if lights:
+            direct[seen] = to_eye * _irradiance(x, n, lights, medium, occluders, samples, seed)
+        if beam_light is not None and beams is not None and len(beams):
+            from .pbgi import beam_samples, indirect_irradiance
+            points = beam_samples(beams, medium, beam_light.spacing, seed=seed)
+            e = indirect_irradiance(x, n, points, medium, theta=beam_light.theta,
+                                    occluders=occluders, shadow=beam_light.shadows)
+            indirect[seen] = to_eye * beam_light.gain * e
+    return SurfaceImage(direct.reshape(h, w, 3), indirect.reshape(h, w, 3),
+                        hit.reshape(h, w), t_hit.reshape(h, w))
 
 
-__all__ = ["SurfaceImage", "shade_surfaces"]
+def _irradiance(x: np.ndarray, n: np.ndarray, lights: Sequence[Light], medium: Medium,
+                occluders: Occluders, samples: int, seed: int) -> np.ndarray:
+    """E (m, 3) at surface points ``x`` with normals ``n`` from ``lights``: cosine,
+    shadows and transmittance included."""
+    total = np.zeros((len(x), 3))
+    for k, light in enumerate(lights):
+        count = 1 if type(light).__name__ in DELTA_LIGHTS else samples
+        # each pixel's points: one stratified (Sobol') set, shifted by a random offset a
+        # pixel (Cranley-Patterson), so neighbouring pixels' errors do not line up
+        points = unit_samples(count, 2, seed + 7919 * k)
+        shift = unit_samples(len(x), 2, seed + 7919 * k + 1, "random")
+        for s in range(count):
+            w_l, dist, e = light.illuminate(x, (points[s] + shift) % 1.0)
+            cos = np.einsum("ij,ij->i", n, w_l)
+            live = np.flatnonzero((cos > 0.0) & (e.max(axis=1) > 0.0))
+            if not len(live):
+                continue
+            shadow = occluders.intersect(x[live], w_l[live], dist[live])
+            lit = live[shadow.surface < 0]
+            trans = medium.transmittance(x[lit], w_l[lit], dist[lit])
+            total[lit] += e[lit] * cos[lit, None] * trans / count
+    return total
+
+
+__all__ = ["BeamLight", "SurfaceImage", "shade_surfaces"]
