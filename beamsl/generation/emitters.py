@@ -29,7 +29,7 @@ from ..renderer.budget import check_allocation
 from .curve_files import (CURVE_FORMATS, CurveData, PointData, WrongContent, curves_from_lists,
                           load_curves, load_points, numbers_array, points_from_lists)
 from .occluders import MAX_COORD, MESH_FORMATS, _mesh_arrays, load_mesh_file
-from .sampling import check_seed_sampler, unit_samples
+from .sampling import check_int, check_seed_sampler, unit_samples
 
 EMITTER_TYPES = ("points", "curves", "mesh")
 MAX_PARTICLES = 2 ** 31 - 1   # particle and element ids are int32 on the device
@@ -69,11 +69,7 @@ class Particles:
 # ------------------------------------------------------------------ checks
 
 def _count(count: object, where: str) -> int:
-    if isinstance(count, (bool, np.bool_)) or not isinstance(count, (int, np.integer)) \
-            or not 0 <= count <= MAX_PARTICLES:
-        raise BeamslError(f"'count' must be an integer in 0..{MAX_PARTICLES}, got "
-                          f"{shown(count)}", where)
-    count = int(count)
+    count = check_int(count, "count", 0, MAX_PARTICLES, where)
     check_allocation(float(BYTES_PER_PARTICLE) * count, f"'count': {count} particles", where)
     return count
 

@@ -813,9 +813,15 @@ def stop_camera_rays(camera: Camera, occluders: Occluders | None) -> Camera:
     tmax = camera.ray_tmax().reshape(-1)
     origin = np.broadcast_to(np.asarray(camera.position, dtype=np.float64), dirs.shape)
     hits = occluders.intersect(origin, dirs, tmax)
-    t = np.where(hits.surface >= 0, np.minimum(hits.t, tmax), tmax)
-    forward = camera.basis()[0]
-    depth = t * (dirs @ forward)
+    return with_ray_ends(camera, np.where(hits.surface >= 0, hits.t, np.inf))
+
+
+def with_ray_ends(camera: Camera, t: np.ndarray) -> Camera:
+    """``camera`` with each ray ending at distance ``t`` (H, W) or (H * W,) (inf: where it
+    ended before) as well, the nearer of the two winning; as a depth image."""
+    dirs = camera.ray_directions().reshape(-1, 3)
+    t = np.minimum(np.asarray(t, dtype=np.float64).reshape(-1), camera.ray_tmax().reshape(-1))
+    depth = t * (dirs @ camera.basis()[0])
     depth = np.where(np.isfinite(depth), depth, _F32_MAX).reshape(camera.height, camera.width)
     return replace(camera, depth=np.minimum(depth, _F32_MAX))
 
@@ -841,7 +847,8 @@ def clip_beams(beams: Beams, occluders: Occluders) -> Beams:
 
 
 def _clip_curves(c: CurvedBeams, occluders: Occluders) -> CurvedBeams | None:
-    """Each polyline cut at its first hit (segments in order along the curve)."""
+    """Each polyline cut at its first hit (segments in order along the curve): its vertices
+    up to the hit segment's start, then the hit point."""
     m = len(c.vertices)
     last = np.zeros(m, dtype=bool)
     last[c.offsets[1:] - 1] = True
@@ -853,43 +860,41 @@ def _clip_curves(c: CurvedBeams, occluders: Occluders) -> CurvedBeams | None:
     if ok.any():
         hits = occluders.intersect(c.vertices[a[ok]], d[ok] / seg_len[ok, None], seg_len[ok])
         hit_t[np.flatnonzero(ok)[hits.surface >= 0]] = hits.t[hits.surface >= 0]
-    curve = c.curve_of_vertex()[a]
-    hit = np.isfinite(hit_t)
+    curve_of = c.curve_of_vertex()
+    hit_idx = np.flatnonzero(np.isfinite(hit_t))[::-1]  # the last write per curve: its first hit
     first = np.full(len(c), -1)
-    hit_idx = np.flatnonzero(hit)[::-1]  # the last assignment per curve wins: its first hit
-    first[curve[hit_idx]] = hit_idx
-    keep_v, new_v, new_r, new_p, counts, kept = [], [], [], [], [], []
-    for k in range(len(c)):
-        lo, hi = int(c.offsets[k]), int(c.offsets[k + 1])
-        s = first[k]
-        if s < 0:
-            keep_v.append(np.arange(lo, hi))
-            new_v.append(np.zeros((0, 3)))
-            new_r.append(np.zeros(0))
-            new_p.append(np.zeros((0, 3)))
-            counts.append(hi - lo)
-            kept.append(k)
-            continue
-        v0 = int(a[s])
-        u = float(hit_t[s] / seg_len[s])
-        if v0 == lo and hit_t[s] <= 0.0:
-            continue  # hit where it starts: nothing is left
-        keep_v.append(np.arange(lo, v0 + 1))
-        new_v.append((c.vertices[v0] + u * (c.vertices[v0 + 1] - c.vertices[v0]))[None])
-        new_r.append(np.array([c.radius[v0] + u * (c.radius[v0 + 1] - c.radius[v0])]))
-        new_p.append((c.power[v0] + u * (c.power[v0 + 1] - c.power[v0]))[None])
-        counts.append(v0 + 1 - lo + 1)
-        kept.append(k)
-    if not kept:
+    first[curve_of[a[hit_idx]]] = hit_idx
+    cut = first >= 0
+    s_hit = first[cut]
+    v0 = a[s_hit]
+    u = (hit_t[s_hit] / seg_len[s_hit])[:, None]
+    # a curve hit where it starts keeps nothing
+    gone = np.zeros(len(c), dtype=bool)
+    gone[np.flatnonzero(cut)[(v0 == c.offsets[:-1][cut]) & (hit_t[s_hit] <= 0.0)]] = True
+    # the vertices kept: all of an uncut curve's, a cut one's up to its hit segment's start
+    end = np.where(cut, 0, c.offsets[1:] - 1)
+    end[cut] = v0
+    keep = (np.arange(m) <= end[curve_of]) & ~gone[curve_of]
+    new = cut & ~gone
+    at = np.flatnonzero(new[cut])
+    vi, hv = np.flatnonzero(keep), v0[at]
+    lerp = lambda x: x[hv] + u[at].reshape((-1,) + (1,) * (x.ndim - 1)) * (x[hv + 1] - x[hv])
+    # each hit point goes right after the last vertex its curve keeps
+    order = np.argsort(np.concatenate([vi, hv]) + np.concatenate([np.zeros(len(vi)),
+                                                                   np.full(len(hv), 0.5)]),
+                       kind="stable")
+    kept = np.flatnonzero(~gone)
+    if not len(kept):
         return None
-    verts = np.concatenate([np.concatenate([c.vertices[i], nv]) for i, nv in zip(keep_v, new_v)])
-    radius = np.concatenate([np.concatenate([c.radius[i], nr]) for i, nr in zip(keep_v, new_r)])
-    power = np.concatenate([np.concatenate([c.power[i], np_]) for i, np_ in zip(keep_v, new_p)])
-    idx = np.asarray(kept)
-    return CurvedBeams(verts, np.concatenate([[0], np.cumsum(counts)]), radius, power,
-                       c.beam_id[idx], {n: v[idx] for n, v in c.attributes.items()})
+    counts = np.bincount(curve_of[vi], minlength=len(c))[kept] + new[kept]
+    return CurvedBeams(np.concatenate([c.vertices[vi], lerp(c.vertices)])[order],
+                       np.concatenate([[0], np.cumsum(counts)]),
+                       np.concatenate([c.radius[vi], lerp(c.radius)])[order],
+                       np.concatenate([c.power[vi], lerp(c.power)])[order],
+                       None if c.beam_id is None else c.beam_id[kept],
+                       {n: v[kept] for n, v in c.attributes.items()})
 
 
-__all__ = ["Hits", "Surface", "Occluders", "clip_beams", "stop_camera_rays", "load_mesh_file", "EPS_REL",
+__all__ = ["Hits", "Surface", "Occluders", "clip_beams", "stop_camera_rays", "with_ray_ends", "load_mesh_file", "EPS_REL",
            "MAX_MESH_FILE_BYTES", "MESH_FORMATS", "KINDS", "PlaneGeometry", "BoxGeometry",
            "SphereGeometry", "MeshGeometry"]

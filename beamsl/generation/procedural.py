@@ -28,6 +28,7 @@ from ..renderer.bind import RenderOptions, bind, scene_globals, specialisation
 from ..renderer.budget import BYTES_PER_BEAM, check_allocation
 from ..renderer.medium import Medium
 from .emitters import Particles
+from .sampling import check_int
 
 BACKENDS = ("opencl", "interp")
 F32_MAX = float(np.finfo(np.float32).max)
@@ -37,14 +38,6 @@ OUTPUTS = ("start", "dir", "length", "radius", "power", "drop")
 # Python callables may name the beam's direction as Beams does
 ALIASES = {"direction": "dir"}
 Generator = Union[Shader, str, "os.PathLike[str]", Callable[..., Any]]
-
-
-def _count(value: Any, key: str, lo: int, hi: int, where: str | None) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
-            or not lo <= value <= hi:
-        raise BeamslError(f"'{key}' must be an integer in {lo}..{hi}, got {shown(value)}",
-                          where)
-    return int(value)
 
 
 def particle_env(particles: Particles, vertices: int, per_vertex: bool = False
@@ -85,8 +78,8 @@ def run_generator(shader: Shader, particles: Particles, *, vertices: int = 1, se
     if backend not in BACKENDS:
         raise BeamslError(f"unknown generator backend {shown(backend)} (choose from "
                           f"{', '.join(BACKENDS)})", where)
-    vertices = _count(vertices, "vertices", 1, 65536, where)
-    seed = _count(seed, "seed", -2 ** 31, 2 ** 31 - 1, where)
+    vertices = check_int(vertices, "vertices", 1, 65536, where)
+    seed = check_int(seed, "seed", -2 ** 31, 2 ** 31 - 1, where)
     if per_vertex and len(particles) % vertices:
         raise BeamslError(f"{len(particles)} emitter rows are not whole chains of {vertices} "
                           "vertices", where)
@@ -288,7 +281,7 @@ def generate(generator: Generator, particles: Particles, *, vertices: int = 1, s
     (``per_vertex``: see ``run_generator``)."""
     if callable(generator) and not isinstance(generator, Shader):
         who = f"generator {getattr(generator, '__name__', 'callable')!s}"
-        vertices = _count(vertices, "vertices", 1, 65536, who)
+        vertices = check_int(vertices, "vertices", 1, 65536, who)
         out = _callable_outputs(generator, particles, vertices, per_vertex, seed, time, frame,
                                 who)
         attributes = [k for k in out if k not in OUTPUTS]

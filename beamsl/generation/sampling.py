@@ -21,7 +21,8 @@ SOBOL_MAX_POINTS = 2 ** 30  # SciPy's Sobol' engine has 30 bits
 SOBOL_MAX_DIMS = 21201  # the direction numbers SciPy ships (Joe and Kuo)
 
 
-def _count(value: object, field: str, lo: int, hi: int | None, where: str) -> int:
+def check_int(value: object, field: str, lo: int, hi: int | None, where: str | None) -> int:
+    """``value`` as an int in lo..hi (no upper bound with None); bools are refused."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
             or value < lo or (hi is not None and value > hi):
         span = f">= {lo}" if hi is None else f"in {lo}..{hi}"
@@ -61,9 +62,9 @@ def unit_samples(n: int, dims: int, seed: int, sampler: str = "sobol") -> np.nda
     if not isinstance(sampler, str) or sampler not in SAMPLERS:
         raise BeamslError(f"'sampler' must be one of {', '.join(SAMPLERS)}, got "
                           f"{shown(sampler)}", where)
-    n = _count(n, "n", 0, SOBOL_MAX_POINTS if sampler == "sobol" else None, where)
-    dims = _count(dims, "dims", 1, SOBOL_MAX_DIMS if sampler == "sobol" else None, where)
-    seed = _count(seed, "seed", 0, None, where)
+    n = check_int(n, "n", 0, SOBOL_MAX_POINTS if sampler == "sobol" else None, where)
+    dims = check_int(dims, "dims", 1, SOBOL_MAX_DIMS if sampler == "sobol" else None, where)
+    seed = check_int(seed, "seed", 0, None, where)
     check_allocation(16.0 * n * dims, f"'n': {n} x {dims} samples", where)
     rng = np.random.default_rng(seed)
     if n == 0:

@@ -23,7 +23,7 @@ from ..base.diagnostics import BeamslError
 from ..base.inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited, shown_path
 from ..compiler.shader import Shader, compile
 from ..generation.lights import LIGHT_TYPES, Light, emit_photons
-from ..generation.occluders import Occluders, clip_beams, stop_camera_rays
+from ..generation.occluders import Occluders, clip_beams, stop_camera_rays, with_ray_ends
 from ..generation.photons import trace_photons
 from ..renderer.beams import Beams, load_beams
 from ..renderer.bind import RenderOptions, RenderResult, resolve_params
@@ -107,20 +107,22 @@ class Scene:
             check_image_size(self.camera.width, self.camera.height, backend,
                              self.camera.depth is not None, self.path,
                              "camera.width x camera.height")
-        camera = self.render_camera()
-        res = render(self.shader, self.beams, camera, self.medium, self.params,
-                     self.textures, opts, backend, access=self.access, base_dir=self.base_dir)
-        image, stats = res.image, res.stats
-        surfaces = direct = indirect = np.zeros(image.shape)
+        camera, surf = self.camera, None
         if self.occluders is not None and len(self.occluders):
             t0 = time.perf_counter()
             surf = shade_surfaces(self.camera, self.occluders, self.lights, self.medium,
                                   samples=self.surface_samples, beams=self.beams,
                                   beam_light=self.beam_light)
+            t_surf = time.perf_counter() - t0
+            camera = with_ray_ends(self.camera, surf.t)  # = render_camera(), traced once
+        res = render(self.shader, self.beams, camera, self.medium, self.params,
+                     self.textures, opts, backend, access=self.access, base_dir=self.base_dir)
+        image, stats = res.image, res.stats
+        surfaces = direct = indirect = np.zeros(image.shape)
+        if surf is not None:
             surfaces, direct, indirect = surf.radiance, surf.direct, surf.indirect
             image = (image + surfaces).astype(image.dtype)
-            stats = {**stats, "surface_pixels": int(surf.hit.sum()),
-                     "surfaces_s": time.perf_counter() - t0}
+            stats = {**stats, "surface_pixels": int(surf.hit.sum()), "surfaces_s": t_surf}
         out: dict[str, np.ndarray] = {}
         for name in LAYERS:
             if name not in layers:
