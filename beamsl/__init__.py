@@ -17,14 +17,17 @@ from .base.diagnostics import BeamslError, CompileError, Diagnostic
 from .base.inputs import FileAccess
 from .compiler.shader import ParamInfo, Shader, compile
 from .generation.procedural import generate
+from .io.farm import render_frames
 from .io.scene import Scene, load_scene
 from .renderer.beams import Beams, load_beams, save_beams
 from .renderer.camera import Camera
+from .renderer.deduce import Deduced, deduce
 from .renderer.medium import Medium
 from .renderer.render import RenderOptions, RenderResult, render
 
 __version__ = "0.1.0"
 
-__all__ = ["Beams", "BeamslError", "Camera", "CompileError", "Diagnostic", "FileAccess",
-           "Medium", "ParamInfo", "RenderOptions", "RenderResult", "Scene", "Shader",
-           "compile", "generate", "load_beams", "load_scene", "render", "save_beams"]
+__all__ = ["Beams", "BeamslError", "Camera", "CompileError", "Deduced", "Diagnostic",
+           "FileAccess", "Medium", "ParamInfo", "RenderOptions", "RenderResult", "Scene", "Shader",
+           "compile", "deduce", "generate", "load_beams", "load_scene", "render", "render_frames",
+           "save_beams"]

@@ -123,8 +123,47 @@ def _parser() -> argparse.ArgumentParser:
                         "group; as "
                         "beams.R/G/B ...; PNG and JPEG get the beauty only); see "
                         "docs/layers.md")
+    p.add_argument("--cluster", metavar="SPEC",
+                   help="with --frames: render the frames as tasks on a Dask cluster: "
+                        "local (2 worker processes), local:N, or tcp://HOST:PORT (a running "
+                        "scheduler; paths must be the same on its workers); see docs/farm.md")
+    p.add_argument("--tiles", metavar="N|CxR",
+                   help="with --frames: render each frame as N image tiles (or C columns x "
+                        "R rows) on the cluster (--cluster, default local), assembled "
+                        "bit-identical to a whole render")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     _common(p)
+
+    p = sub.add_parser("deduce", help="the medium (and beam power) that give a beam two "
+                       "target colours (the paper's Section 5; docs/art-direction.md)")
+    p.add_argument("--c1", type=_color, required=True, metavar="R,G,B",
+                   help="the beam's colour at its start (r,g,b or one grey number)")
+    p.add_argument("--c2", type=_color, required=True, metavar="R,G,B",
+                   help="its colour at --distance along it (darker than --c1)")
+    p.add_argument("--distance", type=_positive, default=1.0, metavar="D",
+                   help="the canonical distance of --c2 along the beam (default 1)")
+    p.add_argument("--eye-distance", type=_tolerance, default=0.0, metavar="Z",
+                   help="the distance from the eye at which the beam, seen side-on, has "
+                        "these colours (default 0)")
+    fixed = p.add_mutually_exclusive_group(required=True)
+    fixed.add_argument("--power", type=_color, metavar="R,G,B",
+                       help="the beams' power, fixed (Equation 6)")
+    fixed.add_argument("--albedo", type=_color, metavar="R,G,B",
+                       help="the albedo sigma_s / sigma_t, fixed; the power is deduced "
+                            "(Equation 7)")
+    p.add_argument("--nearest", action="store_true",
+                   help="for colours no physical medium gives, the nearest that one does, "
+                        "and what changed, instead of an error")
+    p.add_argument("--json", action="store_true", help="print as JSON")
+
+    p = sub.add_parser("serve", help="a live preview page: sliders, the shader in an "
+                       "editor, images as you edit (docs/serve.md)")
+    p.add_argument("scene", metavar="SCENE.json")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=0, help="port (default 0: a free one)")
+    p.add_argument("--size", metavar="WxH", type=_size, help="render at this resolution")
+    p.add_argument("--no-open", action="store_true", help="do not open a browser")
     return ap
 
 
@@ -137,6 +176,25 @@ def _layers(text: str) -> tuple[str, ...]:
         raise argparse.ArgumentTypeError(f"unknown layer {bad[0]!r}" if bad else "no layer "
                                          f"named; choose from all, {', '.join(LAYERS)}")
     return tuple(dict.fromkeys(names))
+
+
+def _color(text: str) -> tuple[float, ...]:
+    """``r,g,b`` or one grey number; every channel finite (deduce checks the rest)."""
+    parts = [x.strip() for x in text.split(",")]
+    if len(parts) not in (1, 3):
+        raise argparse.ArgumentTypeError(f"needs r,g,b or one number, got '{text}'")
+    out = []
+    for ch, x in zip("rgb", parts):
+        try:
+            v = float(x)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"needs r,g,b or one number, got '{text}'"
+                                             ) from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"channel {ch} is not a finite number: "
+                                             f"'{text}'")
+        out.append(v)
+    return tuple(out)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -298,6 +356,10 @@ def cmd_compile(args: argparse.Namespace) -> int:
         text = body_text(sh.optimised_body(spec, passes))
     elif generator:
         text = sh.generator_kernel(spec, passes).source
+    elif sh.result.kind.runner != "render":
+        raise BeamslError(f"'{sh.name}' is a {sh.result.kind.name}, which runs in the float64 "
+                          "interpreter and has no kernel: -E ast, ir or opt-ir show it",
+                          args.file)
     else:
         text = sh.kernel(spec, lanes=args.lanes, passes=passes).source
     if args.output:
@@ -313,7 +375,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     from .io.scene import load_scene
     from .io.sequence import image_metadata
     if args.frames is None:
-        for flag, given in (("--fps", args.fps is not None), ("--resume", args.resume)):
+        for flag, given in (("--fps", args.fps is not None), ("--resume", args.resume),
+                            ("--cluster", args.cluster is not None),
+                            ("--tiles", args.tiles is not None)):
             if given:
                 raise BeamslError(f"{flag} applies to sequences: give --frames too")
     else:
@@ -384,11 +448,29 @@ def _render_frames(args: argparse.Namespace, ov: dict[str, Any]) -> int:
     render's reports (the shader's warnings and --cull's once, --debugnan's explanation)."""
     from .io.sequence import DEFAULT_FPS, check_pattern, parse_frames, render_sequence
     frames = parse_frames(args.frames)
+    if args.cluster is not None or args.tiles is not None:
+        from .io.farm import parse_cluster, parse_tiles
+        cluster = "local" if args.cluster is None else args.cluster
+        parse_cluster(cluster)
+        if args.tiles is not None:
+            parse_tiles(args.tiles)
+        if args.debugnan:
+            raise BeamslError("--debugnan cannot be used with --cluster or --tiles: render "
+                              "the frame alone to explain its NaNs")
     if args.output:
         check_pattern(args.output, what="-o")
     elif args.confine:
         raise BeamslError("no output images: give -o OUT.####.exr (with --confine the "
                           "scene's 'output' is not used)", args.scene)
+    if args.cluster is not None or args.tiles is not None:
+        from .io.farm import render_frames
+        render_frames(args.scene, frames, args.output, cluster=cluster, tiles=args.tiles,
+                      fps=DEFAULT_FPS if args.fps is None else args.fps, resume=args.resume,
+                      overrides=ov, access=_access(args, args.scene), backend=args.backend,
+                      dtype=args.dtype,
+                      render_options={"device": args.device, "layers": args.layers or ()},
+                      frames_text=args.frames.strip(), quiet=args.quiet)
+        return 0
     loaded = []
 
     def on_scene(frame: int, scene: Any) -> None:
@@ -442,6 +524,53 @@ def _explain_nan(scene: Any, res: Any, args: argparse.Namespace) -> str:
     return f"NaN/Inf at pixel {(x, y)} (shader '{scene.shader.name}')"
 
 
+def cmd_serve(args: argparse.Namespace) -> int:
+    import ipaddress
+    from .io.serve import Session, run_server
+    if not 0 <= args.port <= 65535:
+        raise BeamslError(f"--port: needs 0 (any free port) to 65535, got {args.port}")
+    session = Session(args.scene, size=args.size)
+    _print_diags(session.shader.diagnostics, session.shader.sources, False)
+    try:
+        local = ipaddress.ip_address(args.host.strip("[]")).is_loopback
+    except ValueError:
+        local = args.host == "localhost"
+    if not local:
+        print(f"beamslc serve: warning: listening on {args.host}: anyone who can reach it "
+              "can edit the shader and save it", file=sys.stderr)
+    run_server(session, args.host, args.port, open_browser=not args.no_open)
+    return 0
+
+
+def cmd_deduce(args: argparse.Namespace) -> int:
+    from .renderer.deduce import CHANNELS, TargetError, deduce
+    try:
+        found = deduce(args.c1, args.c2, args.distance, power=args.power, albedo=args.albedo,
+                       eye_distance=args.eye_distance, nearest=args.nearest)
+    except TargetError as exc:
+        flag = {"eye_distance": "--eye-distance"}.get(exc.target or "", f"--{exc.target}")
+        msg = exc.message.replace("nearest physical answer", "nearest physical answer "
+                                  "(--nearest)")
+        raise BeamslError(f"{flag}: {msg}" if exc.target else msg) from None
+    medium = {"sigma_s": found.sigma_s.tolist(), "sigma_a": found.sigma_a.tolist()}
+    if args.json:
+        print(json.dumps({**found.to_dict(), "medium": medium}, indent=2))
+        return 0
+    fixed = "power fixed" if found.equation == 6 else "albedo fixed, power deduced"
+    print(f"Equation {found.equation} ({fixed}): C1 at the beam's start, C2 at "
+          f"{found.distance:g} along it, seen side-on from {found.eye_distance:g}")
+    print(f"  {'':8}" + "".join(f"{c:>13}" for c in CHANNELS))
+    for name in ("sigma_s", "sigma_a", "sigma_t", "albedo", "power", "c1", "c2"):
+        values = getattr(found, name)
+        print(f"  {name:8}" + "".join(f"{x:13.6g}" for x in values))
+    for ch, note in zip(CHANNELS, found.notes):
+        if note:
+            print(f"  nearest, channel {ch}: {note}")
+    print('scene: "medium": ' + json.dumps({k: [round(x, 9) for x in v]
+                                            for k, v in medium.items()}))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``beamslc``; returns the exit status."""
     if argv is None:  # the process's entry point, not a call from a host program
@@ -459,7 +588,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         ap.error(str(exc))
     handler = {"check": cmd_check, "info": cmd_info, "compile": cmd_compile,
-               "render": cmd_render}[args.command]
+               "render": cmd_render, "deduce": cmd_deduce, "serve": cmd_serve}[args.command]
     try:
         return handler(args)
     except CompileError as exc:

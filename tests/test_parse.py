@@ -377,7 +377,9 @@ def test_misspelt_type_is_not_taken_for_a_shader_without_defaults():
     _, sink = parse("flot f(float x) { return x; }")
     assert codes(sink) == ["E018"]
     msg = sink.items[0].message
-    assert "'flot' is neither a type nor a shader kind (shader kinds: generator, shader)" in msg
+    from beamsl.lang.shader_kinds import SHADER_KINDS
+    kinds = ", ".join(sorted(SHADER_KINDS))
+    assert f"'flot' is neither a type nor a shader kind (shader kinds: {kinds})" in msg
 
 
 def test_end_of_file_error_points_at_the_unclosed_bracket():

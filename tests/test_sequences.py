@@ -437,3 +437,20 @@ def test_a_signal_mid_sequence_leaves_only_complete_frames(tmp_path: Path, sig: 
     assert _temps(tmp_path) == []
     assert f"stopped at frame {len(done) + 1}: wrote {len(done)}, skipped 0" in err \
         or f"stopped at frame {len(done)}: wrote {len(done) - 1}, skipped 0" in err, err
+
+
+def test_resume_with_layers_skips_layered_frames(tmp_path: Path, capsys) -> None:
+    """A layered EXR holds the beauty and its layers' channels: resume counts them all, so
+    a complete layered frame is skipped and one written without the layers is not."""
+    scene = _scene(tmp_path)
+    pattern = str(tmp_path / "l.####.exr")
+    args = ("--frames", "1-2", "-o", pattern, "--layers", "beams,Z")
+    assert _render(scene, *args) == 0
+    plain = tmp_path / "l.0002.exr"
+    assert _render(scene, "--frames", "2", "-o", pattern) == 0  # frame 2 without layers
+    capsys.readouterr()
+    assert main(["render", str(scene), *args, "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert "frame 1: exists, skipped" in err
+    assert "frame 2: wrote" in err and "replaced an incomplete" in err
+    assert frame_is_complete(plain, 2, W, H, channels=3 + 3 + 1)

@@ -38,6 +38,7 @@ from ..base.inputs import UNCONFINED, FileAccess, GiB, read_limited, shown_path
 from ..base.values import shown, vec3
 from ..renderer.beams import Beams, CurvedBeams
 from ..renderer.camera import Camera
+from ..renderer.texture import SurfaceTexture
 
 _F32_MAX = float(np.finfo(np.float32).max)
 
@@ -64,7 +65,8 @@ class Hits:
     """The nearest hit of each of n rays.  ``t`` is the distance along the unit direction
     (np.inf: no hit within tmax); ``normal`` the unit geometric normal facing against the
     ray (``dot(normal, d) <= 0``); ``albedo`` the diffuse albedo of the surface hit;
-    ``surface`` its index in ``Occluders.surfaces`` (-1: no hit; normal and albedo 0)."""
+    ``surface`` its index in ``Occluders.surfaces`` (-1: no hit; normal and albedo 0).
+    ``albedo`` includes the surface's texture at the hit."""
 
     t: np.ndarray
     normal: np.ndarray
@@ -120,10 +122,12 @@ class SphereGeometry:
 
 @dataclass(frozen=True, eq=False)
 class MeshGeometry:
-    """A triangle mesh in world space: ``vertices`` (V, 3) float64, ``faces`` (F, 3) int32."""
+    """A triangle mesh in world space: ``vertices`` (V, 3) float64, ``faces`` (F, 3) int32,
+    and its texture coordinates ``uv`` (V, 2) float64 where the file has them."""
 
     vertices: np.ndarray
     faces: np.ndarray
+    uv: np.ndarray | None = None
 
     @property
     def scale(self) -> float:
@@ -133,13 +137,17 @@ class MeshGeometry:
 @dataclass(eq=False)
 class Surface:
     """One occluding surface: its ``name``, ``kind`` (one of KINDS), diffuse ``albedo`` (3,)
-    in [0, 1], ``group`` (a free label for the scene, e.g. light linking) and ``geometry``."""
+    in [0, 1], ``group`` (a free label for the scene, e.g. light linking), ``geometry``, and
+    an optional ``texture`` multiplying the albedo (meshes: at their texture coordinates;
+    planes: repeating every ``texture_scale`` along the plane's two tangents)."""
 
     name: str
     kind: str
     albedo: np.ndarray
     group: str
     geometry: PlaneGeometry | BoxGeometry | SphereGeometry | MeshGeometry
+    texture: SurfaceTexture | None = None
+    texture_scale: float = 1.0
 
 
 # ------------------------------------------------------------------ input checks
@@ -278,11 +286,19 @@ def _confined_resolver(trimesh: Any, access: FileAccess, base: Path, where: str,
 
 def load_mesh_file(path: str | os.PathLike[str], access: FileAccess = UNCONFINED,
                    where: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices (V, 3) float64, faces (F, 3) int32) of an OBJ, PLY, glTF, GLB or STL file,
-    every geometry of a scene concatenated (with its scene-graph transforms).  The file and
-    the buffers it names are read through ``access`` within MAX_MESH_FILE_BYTES in all;
-    materials and textures are not read.  Bad files raise BeamslError naming ``where``
-    (default: the path as given)."""
+    """(vertices (V, 3) float64, faces (F, 3) int32) of a mesh file (``read_mesh_file``)."""
+    v, f, _ = read_mesh_file(path, access, where)
+    return v, f
+
+
+def read_mesh_file(path: str | os.PathLike[str], access: FileAccess = UNCONFINED,
+                   where: str | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(vertices (V, 3) float64, faces (F, 3) int32, texture coordinates (V, 2) float64 or
+    None) of an OBJ, PLY, glTF, GLB or STL file, every geometry of a scene concatenated
+    (with its scene-graph transforms).  The file and the buffers it names are read through
+    ``access`` within MAX_MESH_FILE_BYTES in all; materials and their images are not read.
+    Bad files raise BeamslError naming ``where`` (default: the path as given)."""
     where = where if where is not None else str(path)
     full = access.check(path, "mesh file", where)
     suffix = Path(path).suffix.lower().lstrip(".")
@@ -310,7 +326,14 @@ def load_mesh_file(path: str | os.PathLike[str], access: FileAccess = UNCONFINED
     faces = getattr(mesh, "faces", None)
     if faces is None or len(faces) == 0:
         raise BeamslError("the mesh file holds no triangles", where)
-    return _mesh_arrays(mesh.vertices, faces, where)
+    v, f = _mesh_arrays(mesh.vertices, faces, where)
+    uv = getattr(getattr(mesh, "visual", None), "uv", None)
+    if uv is not None:
+        uv = np.asarray(uv, dtype=np.float64)
+        if uv.shape != (len(v), 2) or not np.isfinite(uv).all():
+            raise BeamslError("the mesh's texture coordinates are not one finite (u, v) a "
+                              "vertex", where)
+    return v, f, uv
 
 
 # ------------------------------------------------------------------ analytic surfaces
@@ -478,6 +501,8 @@ class _MeshScene:
         self.vertices = np.concatenate([g.vertices for _, g in meshes])
         self.faces = np.concatenate([g.faces.astype(np.int64) + b
                                      for (_, g), b in zip(meshes, base)])
+        self.uv = np.concatenate([g.uv if g.uv is not None else np.zeros((len(g.vertices), 2))
+                                  for _, g in meshes])
         corners = self.faces.ravel()
         self.ring = np.argsort(corners, kind="stable") // 3  # triangles by vertex (CSR)
         self.ring_ptr = np.concatenate([[0], np.cumsum(np.bincount(
@@ -496,13 +521,15 @@ class _MeshScene:
                          np.ascontiguousarray(g.faces, dtype=np.int32))
 
     def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, omax: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(t (n,), normal (n, 3), surface (n,)) of the nearest mesh hit that counts;
-        ``omax`` is each origin's largest |coordinate|."""
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(t (n,), normal (n, 3), surface (n,), triangle (n,)) of the nearest mesh hit that
+        counts, the triangle an index into ``faces`` (-1: none); ``omax`` is each origin's
+        largest |coordinate|."""
         n = len(o)
         t_best = np.full(n, np.inf)
         normal = np.zeros((n, 3))
         surface = np.full(n, -1, dtype=np.int32)
+        triangle = np.full(n, -1, dtype=np.int64)
         # rays that miss the (padded) bounding box skip Embree; the others start where they
         # enter it (in float64), so float32 sees coordinates of the mesh's size
         near, far = self._box(o, d)
@@ -548,6 +575,7 @@ class _MeshScene:
             t_best[idx] = t[good]
             normal[idx] = nrm_hit[good]
             surface[idx] = self.tri_surface[tri_hit[good]]
+            triangle[idx] = tri_hit[good]
             # No hit that counts: the ray starts on the surface Embree found (float32 cannot
             # tell on which side of it the origin lies), or it grazes past.  Cast again from
             # just off it, on the side the ray leaves to, and judge hits from the true
@@ -556,7 +584,24 @@ class _MeshScene:
             step = _OFFSET * 8.0 ** round_ * self.local_scale
             off = off[hit[again]] - step * nrm[again]  # nrm faces against the ray
             live, t0 = live[hit[again]], t0[hit[again]]
-        return t_best, normal, surface
+        return t_best, normal, surface, triangle
+
+    def uv_at(self, x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+        """(n, 2) texture coordinates at points ``x`` on triangles ``tri`` (barycentric)."""
+        f = self.faces.take(tri, axis=0)
+        v0 = self.vertices.take(f[:, 0], axis=0)
+        e1 = self.vertices.take(f[:, 1], axis=0) - v0
+        e2 = self.vertices.take(f[:, 2], axis=0) - v0
+        p = x - v0
+        d11, d12, d22 = _dot(e1, e1), _dot(e1, e2), _dot(e2, e2)
+        p1, p2 = _dot(p, e1), _dot(p, e2)
+        den = d11 * d22 - d12 * d12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            b1 = np.where(den > 0, (d22 * p1 - d12 * p2) / den, 0.0)
+            b2 = np.where(den > 0, (d11 * p2 - d12 * p1) / den, 0.0)
+        uv = self.uv
+        return (uv.take(f[:, 0], axis=0) * (1.0 - b1 - b2)[:, None]
+                + uv.take(f[:, 1], axis=0) * b1[:, None] + uv.take(f[:, 2], axis=0) * b2[:, None])
 
     def _box(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Where each ray's line enters and leaves the padded bounding box.  A ray parallel
@@ -672,7 +717,8 @@ class Occluders:
         return len(self.surfaces)
 
     def _add(self, kind: str, geometry: Any, albedo: Any, name: str | None, group: str,
-             where: str | None, default: str | None = None) -> int:
+             where: str | None, default: str | None = None,
+             texture: SurfaceTexture | None = None, texture_scale: Any = 1.0) -> int:
         if name is None:  # the file name, else <kind><index>; made unique either way
             taken = {s.name for s in self.surfaces}
             name, k = default or f"{kind}{len(self.surfaces)}", len(self.surfaces)
@@ -686,20 +732,31 @@ class Occluders:
             raise BeamslError(f"there is already an occluder named {shown_path(name)}", where)
         if not isinstance(group, str):
             raise BeamslError(f"'group' must be a string, got {shown(group)}", where)
-        self.surfaces.append(Surface(name, kind, _albedo(albedo, where), group, geometry))
+        if texture is not None and not isinstance(texture, SurfaceTexture):
+            raise BeamslError("'texture' must be a SurfaceTexture (renderer.texture."
+                              "load_surface_texture)", where)
+        scale = _real(texture_scale, "texture_scale", where)
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise BeamslError(f"'texture_scale' must be a finite number > 0, got {scale}", where)
+        self.surfaces.append(Surface(name, kind, _albedo(albedo, where), group, geometry,
+                                     texture, scale))
         return len(self.surfaces) - 1
 
     def add_mesh(self, mesh_or_path: Any, *, albedo: Any = (0.5, 0.5, 0.5),
                  name: str | None = None, to_world: Any = None,
                  access: FileAccess = UNCONFINED, where: str | None = None,
-                 group: str = "default") -> int:
-        """Add a triangle mesh: a file (OBJ, PLY, glTF, GLB, STL; see ``load_mesh_file``),
+                 group: str = "default", texture: SurfaceTexture | None = None,
+                 uv: Any = None) -> int:
+        """Add a triangle mesh: a file (OBJ, PLY, glTF, GLB, STL; see ``read_mesh_file``),
         a trimesh.Trimesh (or anything with ``vertices`` and ``faces``) or a
-        ``(vertices, faces)`` pair, moved by the affine 4x4 ``to_world`` if given.  Returns
-        its index in ``surfaces``; bad input raises BeamslError naming the file/occluder."""
+        ``(vertices, faces)`` pair, moved by the affine 4x4 ``to_world`` if given, with an
+        optional albedo ``texture`` at its texture coordinates (the file's, or ``uv`` (V, 2)).
+        Returns its index in ``surfaces``; bad input raises BeamslError naming the
+        file/occluder."""
+        coords = None
         if isinstance(mesh_or_path, (str, os.PathLike)):
             where = where if where is not None else str(mesh_or_path)
-            v, f = load_mesh_file(mesh_or_path, access, where)
+            v, f, coords = read_mesh_file(mesh_or_path, access, where)
             default = Path(mesh_or_path).name
         else:
             default = None
@@ -716,12 +773,24 @@ class Occluders:
             m = _transform(to_world, where)
             v = v @ m[:3, :3].T + m[:3, 3]
             _check_vertices(v, where)
-        return self._add("mesh", MeshGeometry(v, f), albedo, name, group, where, default)
+        if uv is not None:
+            coords = np.asarray(uv, dtype=np.float64)
+            if coords.shape != (len(v), 2) or not np.isfinite(coords).all():
+                raise BeamslError(f"'uv' must be {len(v)} finite (u, v) pairs, one a vertex",
+                                  where)
+        if texture is not None and coords is None:
+            raise BeamslError("a textured mesh needs texture coordinates (OBJ 'vt', or the "
+                              "format's UVs); this mesh has none", where)
+        return self._add("mesh", MeshGeometry(v, f, coords), albedo, name, group, where,
+                         default, texture)
 
     def add_plane(self, point: Any, normal: Any, *, albedo: Any = (0.5, 0.5, 0.5),
                   name: str | None = None, where: str | None = None,
-                  group: str = "default") -> int:
-        """Add the infinite plane through ``point`` perpendicular to ``normal`` (two-sided)."""
+                  group: str = "default", texture: SurfaceTexture | None = None,
+                  texture_scale: Any = 1.0) -> int:
+        """Add the infinite plane through ``point`` perpendicular to ``normal`` (two-sided),
+        with an optional albedo ``texture`` repeating every ``texture_scale`` along the
+        plane's tangents (``plane_uv``)."""
         p = vec3(point, "point", where, MAX_COORD)
         n = vec3(normal, "normal", where, MAX_COORD)
         big = float(np.abs(n).max())
@@ -732,7 +801,7 @@ class Occluders:
         offset = float(p @ n)
         # kept as the plane's point nearest the world origin: p - o stays well conditioned
         return self._add("plane", PlaneGeometry(offset * n, n, offset), albedo, name, group,
-                         where)
+                         where, texture=texture, texture_scale=texture_scale)
 
     def add_box(self, lo: Any, hi: Any, *, albedo: Any = (0.5, 0.5, 0.5),
                 name: str | None = None, where: str | None = None,
@@ -777,15 +846,17 @@ class Occluders:
                     np.full(n, -1, dtype=np.int32))
         meshes = self._mesh_scene()
         analytic = [(i, s) for i, s in enumerate(self.surfaces) if s.kind != "mesh"]
+        textured = any(s.texture is not None for s in self.surfaces)
         for a in range(0, n, _CHUNK):
             sl = slice(a, min(n, a + _CHUNK))
             oc, dc, tc = o[sl], d[sl], tm[sl]
             omax = _absmax(oc)
             if meshes is not None:
-                t, nrm, surf = meshes.intersect(oc, dc, tc, omax)
+                t, nrm, surf, tri = meshes.intersect(oc, dc, tc, omax)
             else:
                 t, nrm, surf = (np.full(len(oc), np.inf), np.zeros((len(oc), 3)),
                                 np.full(len(oc), -1, dtype=np.int32))
+                tri = np.full(len(oc), -1, dtype=np.int64)
             for i, s in analytic:
                 eps = EPS_REL * np.maximum(omax, s.geometry.scale)
                 ts, ns = _ANALYTIC[s.kind](s.geometry, oc, dc, eps)
@@ -796,11 +867,48 @@ class Occluders:
             hits.t[sl] = t
             hits.normal[sl] = nrm
             hits.surface[sl] = surf
+            if textured:
+                self._texture(hits, sl, oc, dc, tri, meshes)
         if self.surfaces:
             albedo = np.array([s.albedo for s in self.surfaces])
             hit = hits.surface >= 0
-            hits.albedo[hit] = albedo[hits.surface[hit]]
+            own = albedo[hits.surface[hit]]
+            hits.albedo[hit] = own * hits.albedo[hit] if textured else own
         return hits
+
+    def _texture(self, hits: Hits, sl: slice, o: np.ndarray, d: np.ndarray, tri: np.ndarray,
+                 meshes: _MeshScene | None) -> None:
+        """Set ``hits.albedo[sl]`` to the textures' values at the hits (1 elsewhere), for
+        ``intersect`` to multiply by the surfaces' albedos."""
+        hits.albedo[sl] = 1.0
+        surf, t = hits.surface[sl], hits.t[sl]
+        for i, s in enumerate(self.surfaces):
+            if s.texture is None:
+                continue
+            at = np.flatnonzero(surf == i)
+            if not at.size:
+                continue
+            x = o[at] + t[at, None] * d[at]
+            if s.kind == "mesh":
+                assert meshes is not None
+                uv = meshes.uv_at(x, tri[at])
+            else:
+                uv = plane_uv(s.geometry, x) / s.texture_scale
+            hits.albedo[sl][at] = s.texture.lookup(uv)
+
+
+def plane_uv(g: PlaneGeometry, x: np.ndarray) -> np.ndarray:
+    """(n, 2) coordinates of points ``x`` on the plane along its tangents, from its point
+    nearest the world origin: Mitsuba's ``coordinate_system(normal)`` (Duff et al. 2017),
+    so a floor with normal +y has u along +x and v along -z."""
+    n = g.normal
+    sign = math.copysign(1.0, n[2])
+    a = -1.0 / (sign + n[2])
+    b = n[0] * n[1] * a
+    s = np.array([1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]])
+    t = np.array([b, sign + n[1] * n[1] * a, -n[1]])
+    p = x - g.point
+    return np.stack([p @ s, p @ t], axis=1)
 
 
 def stop_camera_rays(camera: Camera, occluders: Occluders | None) -> Camera:

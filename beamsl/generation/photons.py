@@ -16,6 +16,7 @@ keeps every channel's weight bounded however different the channels' sigma_t are
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -258,14 +259,67 @@ class _Store:
         return self.count > self.cap
 
 
-def trace_photons(photons: "Photons", medium: Medium, *,
-                  bounds: tuple[Any, Any] | None = None,
-                  occluders: "Occluders | None" = None, max_depth: int = -1,
-                  rr_depth: int = 5, radius: float | np.ndarray = 0.05, seed: int = 0,
-                  max_beams: int | None = None) -> Beams:
+@dataclass(eq=False)
+class SurfacePhotons:
+    """Where photon paths meet surfaces (the paper's Section 4 surface photons): the hit
+    ``position`` (n, 3), the unit ``direction`` (n, 3) the photon arrived along, the unit
+    ``normal`` (n, 3) of the side it arrived at, its ``power`` (n, 3) RGB watts arriving
+    (before the surface's albedo), its ``depth`` (n,) (events before the arriving piece of
+    path, as the beams': 0 straight from a light), the ``surface`` (n,) index hit and the
+    ``light`` (n,) index it came from."""
+
+    position: np.ndarray
+    direction: np.ndarray
+    normal: np.ndarray
+    power: np.ndarray
+    depth: np.ndarray
+    surface: np.ndarray
+    light: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.position)
+
+    @classmethod
+    def empty(cls) -> "SurfacePhotons":
+        return cls(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                   np.zeros(0), np.zeros(0, dtype=np.int32), np.zeros(0))
+
+    @classmethod
+    def concatenate(cls, parts: list["SurfacePhotons"]) -> "SurfacePhotons":
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, k) for p in parts]) for k in FIELDS))
+
+    def subset(self, keep: np.ndarray) -> "SurfacePhotons":
+        """The photons where the mask or indices ``keep`` select."""
+        return SurfacePhotons(*(getattr(self, k)[keep] for k in FIELDS))
+
+
+FIELDS = ("position", "direction", "normal", "power", "depth", "surface", "light")
+
+
+@dataclass(eq=False)
+class PhotonPaths:
+    """What tracing photons makes: the beams, and the surface photons."""
+
+    beams: Beams
+    surface: SurfacePhotons
+
+
+def trace_photons(photons: "Photons", medium: Medium, **options: Any) -> Beams:
+    """The beams of ``trace_photon_paths(photons, medium, **options)``."""
+    return trace_photon_paths(photons, medium, **options).beams
+
+
+def trace_photon_paths(photons: "Photons", medium: Medium, *,
+                       bounds: tuple[Any, Any] | None = None,
+                       occluders: "Occluders | None" = None, max_depth: int = -1,
+                       rr_depth: int = 5, radius: float | np.ndarray = 0.05, seed: int = 0,
+                       max_beams: int | None = None) -> PhotonPaths:
     """Trace ``photons`` through ``medium`` (inside the box ``bounds`` = (min, max), or
     everywhere when None) and off ``occluders``; every straight piece of each path inside
-    the medium becomes a beam.
+    the medium becomes a beam, and every arrival at a surface a surface photon (with the
+    depth of the piece that arrives; kept under the same ``max_depth`` rule as beams).
 
     A beam starts at a path vertex (the light, a scattering event, a surface bounce) or
     where the path enters the box, carries the path throughput there (RGB watts, not
@@ -318,6 +372,7 @@ def trace_photons(photons: "Photons", medium: Medium, *,
     depth = 0
     complete = True
     store = _Store(cap)
+    surface_parts: list[SurfacePhotons] = []
     while len(idx) and depth <= k_max:
         u = rng.random((len(idx), 4))
         beta = f / r.mean(axis=1, keepdims=True)
@@ -350,9 +405,19 @@ def trace_photons(photons: "Photons", medium: Medium, *,
             if store.count > cap + min(_MAX_EXTRA_COUNT, 2 * cap):
                 complete = False
                 break
+        collided, t = _free_flight(sigma_s, sigma_t, hero, seg, u[:, 0], f, r)
+        arrived = np.flatnonzero(~collided & np.isfinite(t_hit))
+        if arrived.size:  # the photon's weight where it meets the surface, before its albedo
+            a_dir = dirs[arrived]
+            surface_parts.append(SurfacePhotons(
+                pos[arrived] + t_hit[arrived, None] * a_dir, a_dir.copy(),
+                _unit(np.asarray(hits.normal, dtype=np.float64)[arrived]),  # type: ignore[union-attr]
+                p0[idx[arrived]] * (f[arrived] / r[arrived].mean(axis=1, keepdims=True)),
+                np.full(arrived.size, float(depth)),
+                np.asarray(hits.surface, dtype=np.int32)[arrived],  # type: ignore[union-attr]
+                light[idx[arrived]].astype(np.float64)))
         if depth + 1 > k_max:
             break
-        collided, t = _free_flight(sigma_s, sigma_t, hero, seg, u[:, 0], f, r)
         new_pos, new_dir = np.empty_like(pos), np.empty_like(dirs)
         # scattered in the medium: the next vertex is the collision
         c = np.flatnonzero(collided)
@@ -386,7 +451,8 @@ def trace_photons(photons: "Photons", medium: Medium, *,
         cols = [np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 3)),
                 np.zeros(0), np.zeros(0)]
     got = dict(zip(names, cols))
-    return Beams(start=got["start"], direction=got["direction"], length=got["length"],
-                 radius=got["radius"], power=got["power"],
-                 beam_id=np.arange(len(got["length"]), dtype=np.int64),
-                 attributes={"depth": got["depth"], "light": got["light"]})
+    beams = Beams(start=got["start"], direction=got["direction"], length=got["length"],
+                  radius=got["radius"], power=got["power"],
+                  beam_id=np.arange(len(got["length"]), dtype=np.int64),
+                  attributes={"depth": got["depth"], "light": got["light"]})
+    return PhotonPaths(beams, SurfacePhotons.concatenate(surface_parts))

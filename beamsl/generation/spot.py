@@ -16,6 +16,8 @@ from ..base.diagnostics import BeamslError
 from ..base.values import check_bounds, is_real, positive, shown, vec3
 from ..renderer.beams import Beams
 from ..renderer.budget import BYTES_PER_BEAM, check_allocation
+from ..renderer.camera import Camera
+from ..renderer.radius import auto_radius
 
 # SmallUPBP caps a beam where its transmittance falls to 1e-9.
 MIN_TRANSMITTANCE = 1e-9
@@ -60,11 +62,12 @@ def box_exit_distance(origin: np.ndarray, directions: np.ndarray, bmin: np.ndarr
 
 
 def spot_light_beams(position: Sequence[float], direction: Sequence[float],
-                     cone_angle: float, power: Sequence[float], count: int, radius: float,
+                     cone_angle: float, power: Sequence[float], count: int,
+                     radius: float | None,
                      sigma_t: Sequence[float] | None = None,
                      bounds: tuple[Sequence[float], Sequence[float]] | None = None,
                      max_length: float | None = None, seed: int = 0,
-                     where: str = "spot_light_beams") -> Beams:
+                     where: str = "spot_light_beams", camera: Camera | None = None) -> Beams:
     """Beams of a spot light: ``count`` beams from ``position``, directions uniform in
     solid angle within ``cone_angle`` (half angle, radians) of ``direction``, each
     carrying ``power / count``.
@@ -72,8 +75,9 @@ def spot_light_beams(position: Sequence[float], direction: Sequence[float],
     A beam ends at the medium box when ``bounds`` (min, max) is given, else at
     ``max_length`` (the nearer of the two when both are given), else where
     ``exp(-min(sigma_t) L)`` falls to 1e-9.  ``beam_id`` is ``arange(count)``.
-    Deterministic for a given ``seed``.  Bad input raises BeamslError naming the field
-    (``where`` says which light or file it came from).
+    Deterministic for a given ``seed``.  ``radius`` None: the automatic radius for
+    ``camera`` (beamsl.renderer.radius, docs/accuracy.md).  Bad input raises BeamslError
+    naming the field (``where`` says which light or file it came from).
     """
     pos = vec3(position, "position", where)
     axis = vec3(direction, "direction", where)
@@ -98,7 +102,10 @@ def spot_light_beams(position: Sequence[float], direction: Sequence[float],
         raise BeamslError(f"'count' must be an integer in 1..{MAX_COUNT}, got {shown(count)}",
                           where)
     count = int(count)
-    r = positive(radius, "radius", where)
+    if radius is None and camera is None:
+        raise BeamslError("'radius' is automatic (None) only for a 'camera': give one of "
+                          "them", where)
+    r = 1.0 if radius is None else positive(radius, "radius", where)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, (bool, np.bool_)) \
             or seed < 0:
         raise BeamslError(f"'seed' must be an integer >= 0, got {shown(seed)}", where)
@@ -128,7 +135,8 @@ def spot_light_beams(position: Sequence[float], direction: Sequence[float],
                               " give bounds or max_length", where)
         lengths = np.full(count, -math.log(MIN_TRANSMITTANCE) / float(st.min()))
 
-    return Beams(start=np.broadcast_to(pos, (count, 3)).copy(), direction=dirs,
-                 length=lengths, radius=np.full(count, r),
-                 power=np.broadcast_to(pw / count, (count, 3)).copy(),
-                 beam_id=np.arange(count))
+    beams = Beams(start=np.broadcast_to(pos, (count, 3)).copy(), direction=dirs,
+                  length=lengths, radius=np.full(count, r),
+                  power=np.broadcast_to(pw / count, (count, 3)).copy(),
+                  beam_id=np.arange(count))
+    return beams if radius is not None or camera is None else auto_radius(beams, camera)

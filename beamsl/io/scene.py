@@ -24,14 +24,17 @@ from ..base.inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited,
 from ..compiler.shader import Shader, compile
 from ..generation.lights import LIGHT_TYPES, Light, emit_photons
 from ..generation.occluders import Occluders, clip_beams, stop_camera_rays, with_ray_ends
-from ..generation.photons import trace_photons
+from ..generation.photons import SurfacePhotons, trace_photon_paths
 from ..renderer.beams import Beams, load_beams
 from ..renderer.bind import RenderOptions, RenderResult, resolve_params
 from ..renderer.budget import BYTES_PER_BEAM, BYTES_PER_PIXEL, check_allocation
 from ..renderer.camera import Camera, check_image_size
+from ..renderer.deduce import TargetError, deduce
 from ..renderer.medium import Medium
+from ..renderer.radius import auto_radius
 from ..renderer.render import render
-from ..renderer.texture import load_texture
+from ..renderer.texture import load_surface_texture, load_texture
+from ..shading.photon_map import PhotonMap
 from ..shading.surfaces import BeamLight, shade_surfaces
 from .scene_schema import (LIGHT, LIGHTS_GENERATOR, MAX_LIST, OCCLUDER, SCENE_SCHEMA,
                            SHADER_GENERATOR,
@@ -47,6 +50,7 @@ _KEYS: dict[str, Collection[str]] = {
     "camera": _PROPS["camera"]["properties"],
     "medium": _PROPS["medium"]["properties"],
     "medium.target": _PROPS["medium"]["properties"]["target"]["properties"],
+    "medium.colors": _PROPS["medium"]["properties"]["colors"]["properties"],
     "render": _PROPS["render"]["properties"],
     "beams": {**SPOT_GENERATOR["properties"], **LIGHTS_GENERATOR["properties"],
               **SHADER_GENERATOR["properties"]},
@@ -86,6 +90,9 @@ class Scene:
     lights: list[Light] = field(default_factory=list, repr=False)
     surface_samples: int = 16
     beam_light: BeamLight | None = None  # the beams light the surfaces too
+    # the surface photons of the 'lights' generators, and how they light surfaces
+    surface_photons: SurfacePhotons | None = None
+    photon_map: PhotonMap | None = None
 
     def render_camera(self) -> Camera:
         """The camera whose rays the render traces: ending at the occluders' surfaces and
@@ -112,7 +119,10 @@ class Scene:
             t0 = time.perf_counter()
             surf = shade_surfaces(self.camera, self.occluders, self.lights, self.medium,
                                   samples=self.surface_samples, beams=self.beams,
-                                  beam_light=self.beam_light)
+                                  beam_light=self.beam_light, time=opts.time,
+                                  frame=opts.frame, textures=self.textures,
+                                  access=self.access, base_dir=self.base_dir,
+                                  photons=self.surface_photons, photon_map=self.photon_map)
             t_surf = time.perf_counter() - t0
             camera = with_ray_ends(self.camera, surf.t)  # = render_camera(), traced once
         res = render(self.shader, self.beams, camera, self.medium, self.params,
@@ -145,19 +155,29 @@ class Scene:
                 out.update(self._group_layers(camera, opts, backend))
         return RenderResult(image, stats, out)
 
-    def _group_layers(self, camera: Camera, opts: RenderOptions, backend: str
-                      ) -> dict[str, np.ndarray]:
-        """``group_NAME`` for each light group: the fog of the beams its lights traced and
-        the surface light of its lights (``group_default``: the unnamed group, which also
-        holds beams no light traced)."""
-        groups = sorted({light.group for light in self.lights} | {""})
+    def output_channels(self, layers: Collection[str] = ()) -> int:
+        """The channels of an EXR of this scene's render with ``layers``: the beauty's
+        three, one for Z, three for every other layer (``groups``: per light group)."""
+        per = {"Z": 1, "groups": 3 * len(self._group_names())}
+        return 3 + sum(per.get(name, 3) for name in set(layers))
+
+    def _group_names(self) -> dict[str, str]:
+        """Layer name to light group, for ``groups`` (the unnamed group: ``group_default``)."""
         names: dict[str, str] = {}
-        for g in groups:
+        for g in sorted({light.group for light in self.lights} | {""}):
             layer = "group_" + (re.sub(r"\W", "_", g, flags=re.ASCII) if g else "default")
             if layer in names:
                 raise BeamslError(f"light groups {names[layer]!r} and {g!r} both make layer "
                                   f"'{layer}': rename one", self.path)
             names[layer] = g
+        return names
+
+    def _group_layers(self, camera: Camera, opts: RenderOptions, backend: str
+                      ) -> dict[str, np.ndarray]:
+        """``group_NAME`` for each light group: the fog of the beams its lights traced and
+        the surface light of its lights (``group_default``: the unnamed group, which also
+        holds beams no light traced)."""
+        names = self._group_names()
         source = self._beam_lights()
         out: dict[str, np.ndarray] = {}
         for layer, g in names.items():
@@ -167,9 +187,13 @@ class Scene:
                          self.medium, self.params, self.textures, opts, backend,
                          access=self.access, base_dir=self.base_dir).image.astype(np.float64)
             if self.occluders is not None and len(self.occluders):
-                fog = fog + shade_surfaces(self.camera, self.occluders,
-                                           [self.lights[i] for i in mine], self.medium,
-                                           samples=self.surface_samples).radiance
+                photons = self.surface_photons
+                if photons is not None:
+                    photons = photons.subset(np.isin(photons.light, mine))
+                fog = fog + shade_surfaces(
+                    self.camera, self.occluders, [self.lights[i] for i in mine], self.medium,
+                    samples=self.surface_samples, photons=photons,
+                    photon_map=self.photon_map).radiance
             out[layer] = fog.astype(np.float32)
         return out
 
@@ -512,11 +536,12 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
                for n, i in enumerate(inc if isinstance(inc, list) else [inc])]
     defines = {k: str(v) for k, v in d.get("defines", {}).items()}
     shader = compile(shader_path, defines=defines, include=include, access=access)
-    if shader.result.kind.runner != "render":
+    kind = shader.result.kind
+    if kind.runner != "render":
         raise BeamslError(f"shader: '{shader.name}' ({shown_path(shader_path)}) is a "
-                          f"{shader.decl.kind}, which makes beams; the scene's 'shader' "
-                          "renders them ('shader NAME(...) { ... }'); a generator goes in "
-                          "'beams' as {\"generator\": \"shader\", \"shader\": ...}", where)
+                          f"{kind.name}, which {kind.role}; the scene's 'shader' renders "
+                          f"beams ('shader NAME(...) {{ ... }}'); a {kind.name} goes in "
+                          f"{kind.scene_key}", where)
     params = dict(d.get("params", {}))
     try:
         resolve_params(shader, params)
@@ -531,13 +556,13 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
     render_keys = d.get("render", {})
     world = _World(medium, bounds, _lights(d.get("lights", []), bounds, where),
                    _occluders(d.get("occluders", []), base, access, where),
-                   float(render_keys.get("time", 0.0)), render_keys.get("frame"))
+                   float(render_keys.get("time", 0.0)), render_keys.get("frame"), camera)
     _check_beam_memory(d["beams"], where)
     beams = _beams(d["beams"], "beams", base, access, where, world)
     if power_scale is not None:
         beams.power = np.broadcast_to(power_scale, beams.power.shape).copy()
     with _at("render", where, overridden):
-        options = RenderOptions(**d.get("render", {}))
+        options = RenderOptions(**_render_options(d.get("render", {}), world.auto_radius))
     textures: dict[str, Any] = {}
     for name, entry in d.get("textures", {}).items():
         key = _join("textures", name)
@@ -558,11 +583,21 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
         # does not choose where anything is written
         output = None if access.confined else str(Path.cwd() / output)
     surf = d.get("surfaces", {})
-    beam_light = BeamLight(**surf["beam_light"]) if "beam_light" in surf else None
+    beam_light = _beam_light(surf["beam_light"], base, access, where, medium) \
+        if "beam_light" in surf else None
+    photon_map = None
+    if "photons" in surf:
+        if not world.surface_photons:
+            raise BeamslError("surfaces.photons: surface photons come from the 'lights' beam "
+                              "generator with occluders, and this scene has none", where)
+        with _at("surfaces.photons", where):
+            photon_map = PhotonMap(**surf["photons"])
     return Scene(shader, beams, camera, medium, params, textures, options, output, where,
                  access=access, base_dir=str(base), occluders=world.occluders,
                  lights=world.lights, surface_samples=int(surf.get("samples", 16)),
-                 beam_light=beam_light)
+                 beam_light=beam_light, photon_map=photon_map,
+                 surface_photons=SurfacePhotons.concatenate(world.surface_photons)
+                 if photon_map is not None else None)
 
 
 def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
@@ -589,20 +624,41 @@ def _camera(cam: dict[str, Any], original: Mapping[str, Any], base: Path,
     return camera
 
 
+# deduce()'s inputs as `medium.colors` names them (`medium.target`, the older form, is
+# named by its section: c1, c2, power, albedo, z at distance 1)
+_COLOR_KEYS = {"c1": "start", "c2": "end", "power": "power", "albedo": "albedo",
+               "distance": "distance", "eye_distance": "eye_distance"}
+
+
 def _medium(m: dict[str, Any], where: str) -> tuple[Medium, np.ndarray | None]:
+    """The medium and, where Equation 7 deduced it, the power every beam gets."""
     phase = m.get("phase", "isotropic")
     g = m.get("g", 0.0)
     bounds = m.get("bounds")
-    if "target" in m:
-        t = m["target"]
-        with _at("medium.target", where):
-            med, power = Medium.from_target_colors(t["c1"], t["c2"], t.get("power"),
-                                                   t.get("albedo"), t.get("z", 0.0), phase, g)
+    if "colors" not in m and "target" not in m:
         with _at("medium", where):
-            med = Medium(med.sigma_s, med.sigma_a, phase, g, bounds)
-        return med, (power if t.get("albedo") is not None else None)
+            return Medium(m.get("sigma_s", 0.1), m.get("sigma_a", 0.0), phase, g,
+                          bounds), None
+    section = "medium.colors" if "colors" in m else "medium.target"
+    t = m["colors"] if "colors" in m else m["target"]
+    try:
+        if "colors" in m:
+            found = deduce(t["start"], t["end"], t.get("distance", 1.0), power=t.get("power"),
+                           albedo=t.get("albedo"), eye_distance=t.get("eye_distance", 0.0),
+                           nearest=bool(t.get("nearest", False)))
+        else:
+            found = deduce(t["c1"], t["c2"], 1.0, power=t.get("power"),
+                           albedo=t.get("albedo"), eye_distance=t.get("z", 0.0))
+    except TargetError as exc:
+        key = section
+        if section == "medium.colors" and exc.target is not None:
+            key = _join(section, _COLOR_KEYS[exc.target])
+            if exc.channel is not None and isinstance(t.get(_COLOR_KEYS[exc.target]), list):
+                key = _join(key, exc.channel)
+        raise BeamslError(f"{key}: {exc.message}", where) from None
     with _at("medium", where):
-        return Medium(m.get("sigma_s", 0.1), m.get("sigma_a", 0.0), phase, g, bounds), None
+        med = found.medium(phase, g, bounds)
+    return med, (found.power if found.equation == 7 else None)
 
 
 def _check_beam_memory(spec: Any, where: str) -> None:
@@ -625,6 +681,9 @@ class _World:
     occluders: Occluders | None
     time: float = 0.0
     frame: float | None = None  # as the scene gives it (USD files are read at that frame)
+    camera: Camera | None = None  # the automatic beam radius follows its pixel footprint
+    auto_radius: bool = False  # set when a generator's radius was automatic
+    surface_photons: list[SurfacePhotons] = field(default_factory=list)  # 'lights' makes them
 
 
 _LIGHT_KEYS = {"point": ("position", "intensity", "group"),
@@ -669,18 +728,28 @@ def _occluders(specs: list[dict[str, Any]], base: Path, access: FileAccess,
     for i, spec in enumerate(specs):
         key = _join("occluders", i)
         kind, albedo = spec["type"], spec.get("albedo", 0.5)
+        texture = None
+        if "texture" in spec:
+            tkey = _join(key, "texture")
+            file = _file(spec["texture"], tkey, base, access, where)
+            try:
+                texture = load_surface_texture(file, access=access, where=where)
+            except BeamslError as exc:
+                raise BeamslError(f"{tkey}: texture {shown_path(spec['texture'])}: "
+                                  f"{exc.message}", where) from None
         if kind == "mesh":
             file = _file(spec["file"], _join(key, "file"), base, access, where)
             try:
                 occ.add_mesh(file, albedo=albedo, to_world=spec.get("to_world"),
-                             access=access, where=where)
+                             access=access, where=where, texture=texture)
             except BeamslError as exc:
                 raise BeamslError(f"{_join(key, 'file')}: mesh {shown_path(spec['file'])}: "
                                   f"{exc.message}", where) from None
             continue
         with _at(key, where):
             if kind == "plane":
-                occ.add_plane(spec["point"], spec["normal"], albedo=albedo, where=where)
+                occ.add_plane(spec["point"], spec["normal"], albedo=albedo, where=where,
+                              texture=texture, texture_scale=spec.get("texture_scale", 1.0))
             elif kind == "box":
                 occ.add_box(spec["min"], spec["max"], albedo=albedo, where=where)
             else:
@@ -709,12 +778,58 @@ def _beams(spec: Any, key: str, base: Path, access: FileAccess, where: str,
     with _at(key, where):
         beams = spot_light_beams(spec["position"], spec["direction"],
                                  np.radians(float(spec["cone_angle"])), spec["power"],
-                                 int(spec["count"]), float(spec["radius"]),
+                                 int(spec["count"]), float(spec.get("radius", 1.0)),
                                  sigma_t=world.medium.sigma_t,
                                  bounds=(bounds[0], bounds[1]) if bounds else None,
                                  max_length=spec.get("max_length"),
                                  seed=int(spec.get("seed", 0)), where=where)
-    return beams if world.occluders is None else clip_beams(beams, world.occluders)
+    beams = beams if world.occluders is None else clip_beams(beams, world.occluders)
+    return _radius(spec, beams, world)
+
+
+def _radius(spec: dict[str, Any], beams: Beams, world: _World) -> Beams:
+    """A light generator's beams with the automatic radius unless ``spec`` gives one."""
+    if "radius" in spec or world.camera is None:
+        return beams
+    world.auto_radius = True
+    return auto_radius(beams, world.camera)
+
+
+def _render_options(keys: Mapping[str, Any], auto: bool) -> dict[str, Any]:
+    """RenderOptions fields from the scene's ``render`` section: ``filter`` is an object;
+    without one the film is Gaussian where a beam radius is automatic (it was fitted for
+    that filter), else one ray per pixel centre, as before filters existed."""
+    out = {k: v for k, v in keys.items() if k != "filter"}
+    film = keys.get("filter", {"type": "gaussian"} if auto else {"type": "point"})
+    out["filter"] = film["type"]
+    if "stddev" in film:
+        out["filter_stddev"] = film["stddev"]
+    if "samples" in film:
+        out["samples"] = film["samples"]
+    return out
+
+
+def _beam_light(spec: dict[str, Any], base: Path, access: FileAccess, where: str,
+                medium: Medium) -> BeamLight:
+    from ..shading.pbgi import check_beamlight
+    key = "surfaces.beam_light"
+    opts = {k: v for k, v in spec.items() if k not in ("shader", "params")}
+    if "shader" not in spec:
+        if "params" in spec:
+            raise BeamslError(f"{key}.params: parameters need a 'shader'", where)
+        return BeamLight(**opts)
+    shader = compile(_file(spec["shader"], f"{key}.shader", base, access, where),
+                     access=access)
+    try:
+        check_beamlight(shader, where)
+    except BeamslError as exc:
+        raise BeamslError(f"{key}.shader: {exc.message}", where) from None
+    params = dict(spec.get("params", {}))
+    try:
+        resolve_params(shader, params)
+    except BeamslError as exc:
+        raise BeamslError(f"{key}.{exc.message}", where) from None
+    return BeamLight(**opts, shader=shader, params=params)
 
 
 def _shader_beams(spec: dict[str, Any], key: str, base: Path, access: FileAccess, where: str,
@@ -724,8 +839,10 @@ def _shader_beams(spec: dict[str, Any], key: str, base: Path, access: FileAccess
     shader = compile(_file(spec["shader"], _join(key, "shader"), base, access, where),
                      access=access)
     if shader.decl.kind != "generator":
-        raise BeamslError(f"{_join(key, 'shader')}: '{shader.name}' is a {shader.decl.kind}, "
-                          "not a generator (generator NAME(...) { ... })", where)
+        kind = shader.result.kind
+        raise BeamslError(f"{_join(key, 'shader')}: '{shader.name}' is a {kind.name}, which "
+                          f"{kind.role}, not a generator (generator NAME(...) {{ ... }})",
+                          where)
     ekey = _join(key, "emitter")
     try:
         emitter = emitter_from_spec(spec["emitter"], base, access, ekey, time_code=world.frame)
@@ -778,10 +895,16 @@ def _traced_beams(spec: dict[str, Any], key: str, where: str, world: _World) -> 
     with _at(key, where, components=("emit_photons", "trace_photons")):
         photons = emit_photons(world.lights, int(spec["count"]), seed=int(spec.get("seed", 0)),
                                sampler=spec.get("sampler", "sobol"), bounds=world.bounds)
-        return trace_photons(photons, world.medium, bounds=world.bounds,
-                             occluders=world.occluders, max_depth=int(spec.get("max_depth", -1)),
-                             rr_depth=int(spec.get("rr_depth", 5)), radius=float(spec["radius"]),
-                             seed=int(spec.get("seed", 0)))
+        paths = trace_photon_paths(photons, world.medium, bounds=world.bounds,
+                                   occluders=world.occluders,
+                                   max_depth=int(spec.get("max_depth", -1)),
+                                   rr_depth=int(spec.get("rr_depth", 5)),
+                                   radius=float(spec.get("radius", 1.0)),
+                                   seed=int(spec.get("seed", 0)))
+    beams = paths.beams
+    if len(paths.surface):
+        world.surface_photons.append(paths.surface)
+    return _radius(spec, beams, world)
 
 
 __all__ = ["LAYERS", "Scene", "load_scene", "scene_from_dict", "validate_scene"]

@@ -21,6 +21,7 @@ from ..compiler.opencl_kernel import BLOCKS
 from ..lang.shader_kinds import KERNEL_MODELS, PHASE_MODELS
 from ..renderer.bind import TILE_SIZES
 from ..renderer.camera import MAX_IMAGE_SIDE
+from ..renderer.film import FILTERS, MAX_SAMPLES
 from ..renderer.texture import WRAP_MODES
 
 F32_MAX = 3.4028234663852886e38
@@ -64,11 +65,11 @@ FINITE = _number()
 VEC3 = _list(FINITE, 3, title="3 numbers [x, y, z]")
 NONNEG = _number(0.0)
 POSITIVE = _number(0.0, xlo=True)
+COLOR_WORDS = "a number (grey) or a list of 3 numbers [r, g, b]"
 
 SPOT_GENERATOR: dict[str, Any] = {
     "type": "object",
-    "required": ["generator", "position", "direction", "cone_angle", "power", "count",
-                 "radius"],
+    "required": ["generator", "position", "direction", "cone_angle", "power", "count"],
     "additionalProperties": False,
     "properties": {
         "generator": {"enum": ["spot"]},
@@ -79,7 +80,8 @@ SPOT_GENERATOR: dict[str, Any] = {
         "power": _list(NONNEG, 3, "RGB power of the light, split evenly over its beams"),
         "count": _integer(1, MAX_BEAMS, "number of beams (memory is checked before they "
                           "are made)"),
-        "radius": _number(F32_TINY, description="radius of every beam"),
+        "radius": _number(F32_TINY, description="radius of every beam (default: automatic, "
+                          "from the pixel footprint and the beams' density, docs/accuracy.md)"),
         "bounds": _list(VEC3, 2, "the medium box `[[min x, y, z], [max x, y, z]]` where "
                         "beams end; the light must lie inside it",
                         title="2 points [[min x, y, z], [max x, y, z]]"),
@@ -156,11 +158,17 @@ OCCLUDER: dict[str, Any] = _typed({
     "mesh": {"required": ["file"],
              "file": _path("a triangle mesh: OBJ, PLY, glTF/GLB or STL (read by trimesh)"),
              "to_world": {**MATRIX, "description": "4x4 object-to-world matrix"},
-             "albedo": ALBEDO},
+             "albedo": ALBEDO,
+             "texture": _path("an image multiplying the albedo at the mesh's texture "
+                              "coordinates (OBJ `vt`; (0, 0) the image's bottom left)")},
     "plane": {"required": ["point", "normal"],
               "point": {**VEC3, "description": "a point on the plane"},
               "normal": {**VEC3, "description": "its normal (two-sided)"},
-              "albedo": ALBEDO},
+              "albedo": ALBEDO,
+              "texture": _path("an image multiplying the albedo, repeating along the plane "
+                               "(docs/surfaces.md)"),
+              "texture_scale": _number(0.0, xlo=True, default=1.0, description="the "
+                                       "length one repeat of `texture` covers")},
     "box": {"required": ["min", "max"],
             "min": {**VEC3, "description": "the box's low corner"},
             "max": {**VEC3, "description": "the box's high corner"},
@@ -172,13 +180,14 @@ OCCLUDER: dict[str, Any] = _typed({
 }, "occluder")
 LIGHTS_GENERATOR: dict[str, Any] = {
     "type": "object",
-    "required": ["generator", "count", "radius"],
+    "required": ["generator", "count"],
     "additionalProperties": False,
     "properties": {
         "generator": {"enum": ["lights"]},
         "count": _integer(1, MAX_BEAMS, "photons emitted by the scene's `lights` (split by "
                           "power); each path piece becomes a beam"),
-        "radius": _number(F32_TINY, description="radius of every beam"),
+        "radius": _number(F32_TINY, description="radius of every beam (default: automatic, "
+                          "from the pixel footprint and the beams' density, docs/accuracy.md)"),
         "max_depth": _integer(-1, 1 << 20, "longest path, as Mitsuba's: -1 unlimited, 2 "
                               "single scattering only (beams straight from the lights)",
                               default=-1),
@@ -303,11 +312,19 @@ SCENE_SCHEMA: dict[str, Any] = {
         "medium": {
             "type": "object", "additionalProperties": False,
             "description": "the homogeneous participating medium",
-            "dependentSchemas": {"target": {"properties": {
-                "sigma_s": {"not": {}, "title": "not allowed with 'target', whose colours "
-                                               "give sigma"},
-                "sigma_a": {"not": {}, "title": "not allowed with 'target', whose colours "
-                                               "give sigma"}}}},
+            "dependentSchemas": {
+                "target": {"properties": {
+                    "sigma_s": {"not": {}, "title": "not allowed with 'target', whose "
+                                                   "colours give sigma"},
+                    "sigma_a": {"not": {}, "title": "not allowed with 'target', whose "
+                                                   "colours give sigma"}}},
+                "colors": {"properties": {
+                    "sigma_s": {"not": {}, "title": "not allowed with 'colors', whose "
+                                                   "colours give sigma"},
+                    "sigma_a": {"not": {}, "title": "not allowed with 'colors', whose "
+                                                   "colours give sigma"},
+                    "target": {"not": {}, "title": "not allowed with 'colors' (both give "
+                                                  "sigma from colours)"}}}},
             "properties": {
                 "sigma_s": _rgb(NONNEG, "scattering coefficient, one number or RGB",
                                 default=0.1),
@@ -323,8 +340,8 @@ SCENE_SCHEMA: dict[str, Any] = {
                                 title="2 points [[min x, y, z], [max x, y, z]]"),
                 "target": {
                     "type": "object", "required": ["c1", "c2"], "additionalProperties": False,
-                    "description": "deduce sigma (and power) from two colours along a beam, "
-                                   "the paper's Section 5; give `power` or `albedo`",
+                    "description": "the older form of `colors`: `c1`, `c2` one unit "
+                                   "apart, seen from `z`; give `power` or `albedo`",
                     "properties": {
                         "c1": _rgb(POSITIVE, "colour at a beam's start"),
                         "c2": _rgb(POSITIVE, "colour one unit along it (below c1)"),
@@ -333,6 +350,34 @@ SCENE_SCHEMA: dict[str, Any] = {
                         "albedo": _rgb(_number(0.0, 1.0, xlo=True), "albedo (Eq. 7); sets "
                                        "the beams' power"),
                         "z": _number(0.0, default=0.0, description="viewing distance"),
+                    },
+                },
+                "colors": {
+                    "type": "object", "required": ["start", "end"],
+                    "additionalProperties": False,
+                    "description": "the medium that gives a beam the colour `start` at its "
+                                   "start and `end` at `distance` along it (the paper's "
+                                   "Section 5, docs/art-direction.md); give `power` "
+                                   "(Eq. 6) or `albedo` (Eq. 7)",
+                    "properties": {
+                        "start": _rgb(FINITE, "C1, the beam's colour at its start "
+                                      "(required, > 0)", title=COLOR_WORDS),
+                        "end": _rgb(FINITE, "C2, its colour at `distance` (required, "
+                                    "> 0 and below `start`)", title=COLOR_WORDS),
+                        "distance": _number(0.0, xlo=True, default=1.0,
+                                            description="the canonical distance d along "
+                                            "the beam where it has colour `end`"),
+                        "eye_distance": _number(0.0, default=0.0, description="the "
+                                                "distance z from the eye at which the beam "
+                                                "has these colours, seen side-on"),
+                        "power": _rgb(POSITIVE, "the beams' power (Eq. 6): the scene's "
+                                      "beams should carry it; give this or `albedo`"),
+                        "albedo": _rgb(POSITIVE, "sigma_s / sigma_t, at most 1 (Eq. 7): "
+                                       "every beam's power is set to the deduced one"),
+                        "nearest": {"type": "boolean", "default": False,
+                                    "description": "for colours no physical medium gives, "
+                                    "the nearest that one does (`beamslc deduce --nearest` "
+                                    "says what changes) instead of an error"},
                     },
                 },
             },
@@ -357,6 +402,20 @@ SCENE_SCHEMA: dict[str, Any] = {
             "properties": {
                 "samples": _integer(1, 4096, "points a pixel on each area light",
                                     default=16),
+                "photons": {
+                    "type": "object", "additionalProperties": False,
+                    "description": "the surface photons of the `lights` beam generator light "
+                                   "the surfaces by photon mapping (docs/surfaces.md)",
+                    "properties": {
+                        "k": _integer(1, 4096, "photons per density estimate (the nearest)",
+                                      default=64),
+                        "max_radius": _number(0.0, xlo=True, description="no photon "
+                                              "farther than this counts (default: no limit)"),
+                        "min_depth": _integer(0, 1 << 20, "photons of fewer events before "
+                                              "they arrive are left out; 1: indirect only, "
+                                              "the lights' direct light is exact", default=1),
+                        "gain": _number(0.0, description="scales the photons' light",
+                                        default=1.0)}},
                 "beam_light": {
                     "type": "object", "additionalProperties": False,
                     "description": "the beams light the surfaces too (point-based, "
@@ -369,7 +428,11 @@ SCENE_SCHEMA: dict[str, Any] = {
                         "shadows": {"type": "boolean", "default": True,
                                     "description": "shadow rays to the clusters"},
                         "gain": _number(0.0, description="scales the beams' light on "
-                                        "surfaces (1: physically based)", default=1.0)}}}},
+                                        "surfaces (1: physically based)", default=1.0),
+                        "shader": _path("a beamlight shader's `.bsl` file (`beamlight "
+                                        "NAME(...) { emit = ...; }`): the light each beam "
+                                        "sample sends (default: physically based)"),
+                        "params": PARAMS}}}},
         "textures": {
             "type": "object",
             "propertyNames": {"minLength": 1, "maxLength": MAX_TEXT, "format": "text"},
@@ -393,6 +456,22 @@ SCENE_SCHEMA: dict[str, Any] = {
                 "cull_tolerance": _number(0.0, default=0, description="skip beams that "
                                           "provably add less than this to any pixel "
                                           "(physically-based shaders only)"),
+                "filter": {
+                    "type": "object", "additionalProperties": False, "required": ["type"],
+                    "description": "the film's reconstruction filter, part of the estimate "
+                                   "(docs/accuracy.md); default `gaussian` when a beam "
+                                   "generator's `radius` is automatic, else `point`",
+                    "properties": {
+                        "type": {"enum": list(FILTERS), "description": "`point`: one ray "
+                                 "through each pixel centre; `box`, `gaussian`: Mitsuba 3's "
+                                 "filters, from sub-pixel samples"},
+                        "stddev": _number(0.05, 8.0, default=0.5, description="the "
+                                          "Gaussian's standard deviation in pixels (its "
+                                          "radius is 4 of them)"),
+                        "samples": _integer(1, MAX_SAMPLES, "sub-pixel samples per pixel "
+                                            "side (default: 2 for `gaussian`, 4 for `box`)"),
+                    },
+                },
             },
         },
         "output": {"type": "string", "format": "image-path",

@@ -270,6 +270,17 @@ class FrameResult:
     seconds: float
 
 
+def frame_list_and_text(frames: str | Iterable[int], frames_text: str | None = None
+                        ) -> tuple[list[int], str]:
+    """The frames to render (a range text, or whole numbers) and the text naming them
+    (``frames_text``, else the range text as given or made from the numbers)."""
+    if isinstance(frames, str):
+        return (parse_frames(frames, what="frames"),
+                frames_text if frames_text is not None else frames.strip())
+    frame_list = _check_frames(frames)
+    return frame_list, frames_text if frames_text is not None else format_frames(frame_list)
+
+
 def _finite_fps(fps: Any) -> float:
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) \
             or fps <= 0:
@@ -331,20 +342,9 @@ def render_sequence(scene_path: str | os.PathLike[str], frames: str | Iterable[i
     """
     scene_path = os.fspath(scene_path)
     where = scene_path
-    if isinstance(frames, str):
-        frame_list = parse_frames(frames, what="frames")
-        text = frames_text if frames_text is not None else frames.strip()
-    else:
-        frame_list = _check_frames(frames)
-        text = frames_text if frames_text is not None else format_frames(frame_list)
+    frame_list, text = frame_list_and_text(frames, frames_text)
     fps = _finite_fps(fps)
-    ov = dict(overrides or {})
-    given_render = dict(ov.get("render") or {})
-    if "time" in given_render or "frame" in given_render:
-        raise BeamslError("overrides: a sequence sets render.time (frame / fps) and "
-                          "render.frame itself; leave them out", where)
-    ov["origin"] = {**(ov.get("origin") or {}), "render.time": "the sequence's frame / fps",
-                    "render.frame": "the sequence's frame"}
+    ov = sequence_overrides(overrides, where)
     opts = dict(render_options or {})
     paths: dict[int, str] | None = None
     if output_pattern is not None:
@@ -352,12 +352,8 @@ def render_sequence(scene_path: str | os.PathLike[str], frames: str | Iterable[i
         check_pattern(pattern)
         paths = _paths(pattern, frame_list)
 
-    from .scene import load_scene
-
     def load(frame: int) -> Any:
-        o = dict(ov)
-        o["render"] = {**given_render, "time": frame / fps, "frame": frame}
-        scene = load_scene(scene_path, o, access=access)
+        scene = load_frame(scene_path, ov, frame, fps, access)
         if on_scene is not None:
             on_scene(frame, scene)
         return scene
@@ -383,18 +379,20 @@ def render_sequence(scene_path: str | os.PathLike[str], frames: str | Iterable[i
                 raise BeamslError(exc.message, where) from None
             paths = _paths(first.output, frame_list)
         size = (first.camera.width, first.camera.height)
+        channels = first.output_channels(opts.get("layers", ()))
         for i, frame in enumerate(frame_list):
             if i:
                 t0 = time.perf_counter()
             path, t = paths[frame], frame / fps
             existed = os.path.lexists(path)
-            if resume and existed and frame_is_complete(path, frame, *size):
+            if resume and existed and frame_is_complete(
+                    path, frame, *size, channels=channels):
                 res = FrameResult(frame, t, path, "skipped", time.perf_counter() - t0)
                 say(f"frame {frame}: exists, skipped")
             else:
                 scene = first if first is not None else _in_frame(frame, lambda: load(frame))
-                _in_frame(frame, lambda: _render_one(scene, frame, t, fps, text, path,
-                                                     backend, dtype, opts, on_render, write))
+                _in_frame(frame, lambda: render_frame(scene, frame, fps, text, path,
+                                                      backend, dtype, opts, on_render, write))
                 res = FrameResult(frame, t, path, "written", time.perf_counter() - t0)
                 note = ", replaced an incomplete file" if resume and existed else ""
                 say(f"frame {frame}: wrote {path} ({res.seconds:.2f}s{note})")
@@ -426,23 +424,66 @@ def _in_frame(frame: int, fn: Callable[[], Any]) -> Any:
         raise BeamslError(f"frame {frame}: {exc.message}", exc.where) from None
 
 
-def _render_one(scene: Any, frame: int, t: float, fps: float, text: str, path: str,
-                backend: str, dtype: str, opts: Mapping[str, Any],
-                on_render: Callable[[int, Any, Any], None] | None,
-                write: Callable[..., None]) -> None:
+def sequence_overrides(overrides: Mapping[str, Any] | None,
+                       where: str | None = None) -> dict[str, Any]:
+    """load_scene overrides for a sequence's frames: ``overrides`` (which may not set
+    render.time or render.frame, the sequence's own), with their origin for messages."""
+    ov = dict(overrides or {})
+    given_render = ov.get("render") or {}
+    if "time" in given_render or "frame" in given_render:
+        raise BeamslError("overrides: a sequence sets render.time (frame / fps) and "
+                          "render.frame itself; leave them out", where)
+    ov["origin"] = {**(ov.get("origin") or {}), "render.time": "the sequence's frame / fps",
+                    "render.frame": "the sequence's frame"}
+    return ov
+
+
+def load_frame(scene_path: str | os.PathLike[str], overrides: Mapping[str, Any], frame: int,
+               fps: float, access: FileAccess = UNCONFINED) -> Any:
+    """The scene of ``frame``: load_scene with ``overrides`` (sequence_overrides') plus
+    ``render.time = frame / fps`` and ``render.frame = frame``."""
+    from .scene import load_scene
+    o = dict(overrides)
+    o["render"] = {**(o.get("render") or {}), "time": frame / fps, "frame": frame}
+    return load_scene(scene_path, o, access=access)
+
+
+def frame_metadata(image_meta: Mapping[str, Any], frame: int, fps: float,
+                   frames_text: str) -> dict[str, Any]:
+    """A sequence frame's image metadata: ``image_meta`` (image_metadata's) plus ``frame``
+    (int), ``time``, ``fps`` (floats) and ``frames`` (the sequence's range text)."""
+    return {**image_meta, "frame": int(frame), "time": float(frame / fps), "fps": float(fps),
+            "frames": frames_text}
+
+
+def write_frame(path: str, image: Any, layers: Mapping[str, Any] | None,
+                meta: Mapping[str, Any], dtype: str = "half",
+                write: Callable[..., None] = write_image) -> None:
+    """Write one frame's image (and its EXR layers) with ``write`` (atomic write_image)."""
+    if layers:
+        write(path, image, dict(meta), dtype=dtype, layers=dict(layers))
+    else:
+        write(path, image, dict(meta), dtype=dtype)
+
+
+def render_frame(scene: Any, frame: int, fps: float, text: str, path: str, backend: str,
+                 dtype: str, opts: Mapping[str, Any],
+                 on_render: Callable[[int, Any, Any], None] | None = None,
+                 write: Callable[..., None] = write_image) -> Any:
+    """Render the loaded scene of ``frame`` with ``backend`` and ``opts`` (Scene.render's)
+    and write it to ``path`` (write_frame, frame_metadata); ``on_render(frame, scene,
+    result)`` runs before the write.  Returns the RenderResult."""
     t0 = time.perf_counter()
     res = scene.render(backend, **opts)
     seconds = time.perf_counter() - t0
     if on_render is not None:
         on_render(frame, scene, res)
-    meta = {**image_metadata(scene, res, backend, seconds), "frame": int(frame),
-            "time": float(t), "fps": float(fps), "frames": text}
-    if res.layers:
-        write(path, res.image, meta, dtype=dtype, layers=res.layers)
-    else:
-        write(path, res.image, meta, dtype=dtype)
+    meta = frame_metadata(image_metadata(scene, res, backend, seconds), frame, fps, text)
+    write_frame(path, res.image, res.layers, meta, dtype, write)
+    return res
 
 
 __all__ = ["DEFAULT_FPS", "FrameResult", "MAX_FRAME", "MAX_FRAMES", "check_pattern",
-           "format_frames", "frame_is_complete", "frame_path", "image_metadata",
-           "parse_frames", "render_sequence"]
+           "format_frames", "frame_is_complete", "frame_list_and_text", "frame_metadata", "frame_path",
+           "image_metadata", "load_frame", "parse_frames", "render_frame", "render_sequence",
+           "sequence_overrides", "write_frame"]

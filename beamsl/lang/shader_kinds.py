@@ -3,8 +3,9 @@ with their defaults), how its outputs combine into its result, and what runs it.
 
 A kind is one entry of ``SHADER_KINDS``, read by the parser (its keyword), the checker,
 the optimiser, the interpreter, the kernel template, ``beamslc info`` and ``--debugnan``;
-the second kind, ``generator`` (run once per particle to make beams), is an entry like the
-first, not a change to those stages.
+the second kind, ``generator`` (run once per particle to make beams), and the third,
+``beamlight`` (run once per beam sample to light surfaces), are entries like the first, not
+changes to those stages.
 """
 from __future__ import annotations
 
@@ -43,8 +44,12 @@ class ShaderKind:
     # what runs it: "render", the render kernel (once per pixel x beam sample, the result
     # summed into the pixel; compiler/opencl_kernel.py) and the interpreter renderer;
     # "generate", the generator kernel (once per particle, its outputs one beam or chain
-    # vertex; compiler/generator_kernel.py) and the interpreter generator
+    # vertex; compiler/generator_kernel.py) and the interpreter generator; "points", the
+    # interpreter over the point samples of beams that light surfaces (shading/pbgi.py)
     runner: str = "render"
+    # what a shader of the kind does and where a scene file takes it (for messages)
+    role: str = "renders beams"
+    scene_key: str = "'shader'"
     # what ``attribute`` parameters are: "read", per-beam values the shader reads from the
     # beams; "write", per-beam values the shader computes (its default: the declared one),
     # which become the beams' attributes of that name for the render shader to read
@@ -86,6 +91,21 @@ SCENE_GLOBALS: tuple[GlobalVar, ...] = (
     GlobalVar("sigma_t", COL, C, "medium extinction coefficient, sigma_s + sigma_a"),
 )
 
+# what a beam carries, for the kinds that run on beams (curved beams: the segment's)
+PER_BEAM_GLOBALS: tuple[GlobalVar, ...] = (
+    GlobalVar("beamID", I, B, "the beam's integer id"),
+    GlobalVar("power", COL, B, "the beam's RGB power Phi_p (curved beams: the segment's)"),
+    GlobalVar("radius", F, B, "the beam's radius r (curved beams: the segment's)"),
+    GlobalVar("length", F, B, "the beam's length (whole path for curved beams)"),
+    GlobalVar("beam_dir", VEC, B, "unit direction of the beam (segment) at the sample"),
+    GlobalVar("beam_start", VEC, B, "world position of the beam's start"),
+)
+
+PHASE_GLOBALS: tuple[GlobalVar, ...] = (
+    GlobalVar("phase_model", I, C, "medium phase function: PHASE_ISOTROPIC, PHASE_HG, ..."),
+    GlobalVar("phase_g", F, C, "medium phase function asymmetry (g or k)"),
+)
+
 BEAM_GLOBALS: tuple[GlobalVar, ...] = (
     GlobalVar("u", F, S, "distance from the sample to the beam axis (0 .. radius)"),
     GlobalVar("v", F, S, "distance along the beam from its start (arc length on curved beams)"),
@@ -103,15 +123,9 @@ BEAM_GLOBALS: tuple[GlobalVar, ...] = (
               "box (0 when the eye is inside it or the medium is everywhere)"),
     GlobalVar("P", VEC, S, "world position of the sample"),
     GlobalVar("I", VEC, S, "unit direction of the camera ray (eye towards the sample)"),
-    GlobalVar("beamID", I, B, "the beam's integer id"),
-    GlobalVar("power", COL, B, "the beam's RGB power Phi_p"),
-    GlobalVar("radius", F, B, "the beam's radius r"),
-    GlobalVar("length", F, B, "the beam's length (whole path for curved beams)"),
-    GlobalVar("beam_dir", VEC, B, "unit direction of the beam (segment) at the sample"),
-    GlobalVar("beam_start", VEC, B, "world position of the beam's start"),
+    *PER_BEAM_GLOBALS,
     *SCENE_GLOBALS,
-    GlobalVar("phase_model", I, C, "medium phase function: PHASE_ISOTROPIC, PHASE_HG, ..."),
-    GlobalVar("phase_g", F, C, "medium phase function asymmetry (g or k)"),
+    *PHASE_GLOBALS,
     GlobalVar("kernel_model", I, C, "beam kernel: KERNEL_BOX or KERNEL_EPANECHNIKOV"),
 )
 
@@ -152,13 +166,33 @@ PARTICLE_OUTPUTS: tuple[OutputVar, ...] = (
               "before this vertex)", None),
 )
 
+POINT_GLOBALS: tuple[GlobalVar, ...] = (
+    GlobalVar("P", VEC, S, "world position of the sample, a point light on the beam's axis"),
+    GlobalVar("v", F, S, "distance along the beam from its start to the start of the "
+              "sample's interval (arc length on curved beams)"),
+    GlobalVar("dv", F, S, "length of the interval of the beam the sample stands for"),
+    *PER_BEAM_GLOBALS,
+    *SCENE_GLOBALS,
+    *PHASE_GLOBALS,
+)
+
+POINT_OUTPUTS: tuple[OutputVar, ...] = (
+    OutputVar("emit", COL, "the RGB power the sample sends to surfaces, spread over "
+              "directions by the medium's phase function", "light_emit"),
+)
+
 SHADER_KINDS: dict[str, ShaderKind] = {
     "shader": ShaderKind("shader", BEAM_GLOBALS, BEAM_OUTPUTS, runner="render",
                          factors=("ft", "fb", "fe", "ff"), override="radiance",
                          prelude=("physical.bsl",),
                          fused_defaults=((("fb", "fe"), "physical_transmittance"),)),
     "generator": ShaderKind("generator", PARTICLE_GLOBALS, PARTICLE_OUTPUTS, runner="generate",
-                            attributes="write", prelude=("generator.bsl",)),
+                            attributes="write", prelude=("generator.bsl",),
+                            role="makes beams",
+                            scene_key="'beams' as {\"generator\": \"shader\", \"shader\": ...}"),
+    "beamlight": ShaderKind("beamlight", POINT_GLOBALS, POINT_OUTPUTS, runner="points",
+                            prelude=("beamlight.bsl",), role="lights surfaces from beams",
+                            scene_key="'surfaces.beam_light.shader'"),
 }
 
 # Named integer constants every shader may use (enumerations of scene choices).

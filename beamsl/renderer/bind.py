@@ -21,6 +21,7 @@ from ..compiler.shader import Shader
 from ..lang.fold import FoldError, fold
 from ..lang.shader_kinds import KERNEL_MODELS
 from ..lang.types import Type
+from .film import check_filter
 from .medium import Medium
 from .texture import Texture, load_texture
 
@@ -56,8 +57,15 @@ class RenderOptions:
     # the render kernel's optimiser passes (beamsl.compiler.optimise.RENDER_PASSES names); None:
     # all of them, or PASSES when ``specialise`` is off
     passes: tuple[str, ...] | None = None
+    # the film's reconstruction filter (beamsl.renderer.film): "point" (one ray through each
+    # pixel centre), "box" or "gaussian" (Mitsuba 3's), with ``samples`` x ``samples``
+    # sub-pixel samples per pixel (None: film.DEFAULT_SAMPLES for the filter)
+    filter: str = "point"
+    filter_stddev: float = 0.5
+    samples: int | None = None
 
     def __post_init__(self) -> None:
+        check_filter(self.filter, self.filter_stddev, self.samples)
         if not isinstance(self.kernel, str) or self.kernel not in KERNEL_MODELS:
             raise BeamslError(f"unknown beam kernel {self.kernel!r} (choose from "
                               f"{', '.join(KERNEL_MODELS)})")
@@ -89,6 +97,11 @@ class RenderOptions:
             if not (isinstance(value, (int, float, np.integer, np.floating))
                     and abs(float(value)) <= _F32_MAX):
                 raise BeamslError(f"'{name}' must be a finite number, got {value!r}")
+
+    @property
+    def sub_samples(self) -> int:
+        """Sub-pixel samples per pixel side that ``filter`` is estimated with."""
+        return check_filter(self.filter, self.filter_stddev, self.samples)[2]
 
 
 @dataclass
@@ -317,10 +330,9 @@ def check_renders(shader: Shader) -> None:
     """Refuse a shader whose kind does not render beams (a generator makes them)."""
     kind = shader.result.kind
     if kind.runner != "render":
-        raise BeamslError(f"'{shader.name}' is a {kind.name}, which makes beams: rendering "
-                          f"needs a render shader ('shader NAME(...) {{ ... }}'); a generator "
-                          f"runs from a scene's beams ('generator': 'shader', "
-                          f"docs/generators.md)",
+        raise BeamslError(f"'{shader.name}' is a {kind.name}, which {kind.role}: rendering "
+                          f"needs a render shader ('shader NAME(...) {{ ... }}'); a "
+                          f"{kind.name} goes in a scene's {kind.scene_key}",
                           f"{shader.decl.span.file}:{shader.decl.span.line}:"
                           f"{shader.decl.span.col}")
 

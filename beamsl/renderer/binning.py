@@ -164,9 +164,10 @@ def _footprints(p0: np.ndarray, p1: np.ndarray, radius: np.ndarray, cam: Camera,
     behind = (behind_x | behind_y) & ~everywhere
     k, w, h = cam.tan_half_fov, cam.width, cam.height
     kx = k * cam.aspect
+    (ox, oy), (fw, fh) = cam.origin, cam.frame_size  # a crop: its frame's pixel coordinates
     with np.errstate(invalid="ignore"):
-        px_lo, px_hi = (x_lo / kx + 1) * (w / 2) - 0.5, (x_hi / kx + 1) * (w / 2) - 0.5
-        py_lo, py_hi = (1 - y_hi / k) * (h / 2) - 0.5, (1 - y_lo / k) * (h / 2) - 0.5
+        px_lo, px_hi = (x_lo / kx + 1) * (fw / 2) - 0.5 - ox, (x_hi / kx + 1) * (fw / 2) - 0.5 - ox
+        py_lo, py_hi = (1 - y_hi / k) * (fh / 2) - 0.5 - oy, (1 - y_lo / k) * (fh / 2) - 0.5 - oy
     col0, col1 = _pixel_span(px_lo, px_hi, w)
     row0, row1 = _pixel_span(py_lo, py_hi, h)
     col0, col1 = np.where(everywhere, 0, col0), np.where(everywhere, w - 1, col1)
@@ -259,16 +260,17 @@ def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None) -> _Grid:
         tile_far = _tile_tmax(depth_tmax, tile, tiles_x, tiles_y) * (1 + 1e-5) + 1e-30
         far = float(depth_tmax.max()) if depth_tmax.size else math.inf
     kx = camera.tan_half_fov * camera.aspect
-    pad_x = _PIXEL_PAD * 2 * kx / w
-    pad_y = _PIXEL_PAD * 2 * camera.tan_half_fov / h
-    first = np.arange(tiles_x) * tile
-    last = np.minimum(first + tile, w) - 1
-    tx_a = (2 * (first + 0.5) / w - 1) * kx - pad_x
-    tx_b = (2 * (last + 0.5) / w - 1) * kx + pad_x
-    first = np.arange(tiles_y) * tile
-    last = np.minimum(first + tile, h) - 1
-    ty_a = (1 - 2 * (first + 0.5) / h) * camera.tan_half_fov + pad_y
-    ty_b = (1 - 2 * (last + 0.5) / h) * camera.tan_half_fov - pad_y
+    (ox, oy), (fw, fh) = camera.origin, camera.frame_size  # a crop: its frame's pixels
+    pad_x = _PIXEL_PAD * 2 * kx / fw
+    pad_y = _PIXEL_PAD * 2 * camera.tan_half_fov / fh
+    first = ox + np.arange(tiles_x) * tile
+    last = np.minimum(first + tile, ox + w) - 1
+    tx_a = (2 * (first + 0.5) / fw - 1) * kx - pad_x
+    tx_b = (2 * (last + 0.5) / fw - 1) * kx + pad_x
+    first = oy + np.arange(tiles_y) * tile
+    last = np.minimum(first + tile, oy + h) - 1
+    ty_a = (1 - 2 * (first + 0.5) / fh) * camera.tan_half_fov + pad_y
+    ty_b = (1 - 2 * (last + 0.5) / fh) * camera.tan_half_fov - pad_y
     return _Grid(tile, tiles_x, tiles_y, tx_a, tx_b, ty_a, ty_b, tile_far, far)
 
 

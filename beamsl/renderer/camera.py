@@ -1,4 +1,5 @@
-"""The pinhole camera of docs/geometry.md: basis, per-pixel ray directions and ray ends."""
+"""The pinhole camera of docs/geometry.md: basis, per-pixel ray directions and ray ends,
+of a whole frame or of a crop window in it (a farm's image tile, docs/farm.md)."""
 from __future__ import annotations
 
 import math
@@ -78,6 +79,11 @@ class Camera:
     ``fov`` is the vertical field of view in degrees. ``depth`` is an optional H x W
     camera-space Z image that ends each ray. Invalid values raise BeamslError naming
     the field.
+
+    ``window`` = ``(x, y, frame_width, frame_height)`` makes this camera a crop: its
+    ``width`` x ``height`` pixels are those from pixel ``(x, y)`` of the
+    ``frame_width`` x ``frame_height`` frame, whose rays, plane coordinates and aspect
+    they keep (``depth`` is the crop's); :meth:`crop` makes one.
     """
 
     position: Any = (0.0, 0.0, 0.0)
@@ -88,6 +94,7 @@ class Camera:
     height: int = 480
     matrix: Any = None
     depth: Any = field(default=None, repr=False)
+    window: Any = None
 
     def __post_init__(self) -> None:
         if self.matrix is not None:
@@ -109,6 +116,8 @@ class Camera:
         self.width = _size(self.width, "width")
         self.height = _size(self.height, "height")
         check_image_size(self.width, self.height, depth=self.depth is not None)
+        if self.window is not None:
+            self.window = self._checked_window(self.window)
         forward = self.look_at - self.position
         norm_f = float(np.linalg.norm(forward))
         if not norm_f > 0.0 or not math.isfinite(norm_f):
@@ -143,6 +152,22 @@ class Camera:
         self.look_at = self.position - _normalize(back)
         self.up = m[:3, 1].copy()
 
+    def _checked_window(self, window: Any) -> tuple[int, int, int, int]:
+        try:
+            x, y, fw, fh = window
+        except (TypeError, ValueError):
+            raise BeamslError(f"'window' must be (x, y, frame_width, frame_height), got "
+                              f"{_shown(window)}", _WHERE) from None
+        fw, fh = _size(fw, "window frame_width"), _size(fh, "window frame_height")
+        for name, v, room, side in (("x", x, fw - self.width, "width"),
+                                    ("y", y, fh - self.height, "height")):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) \
+                    or not 0 <= v <= room:
+                raise BeamslError(f"'window' {name} must be a whole number in 0..{room} (the "
+                                  f"crop's {side} must fit in the frame), got {_shown(v)}",
+                                  _WHERE)
+        return int(x), int(y), fw, fh
+
     def _checked_depth(self, depth: Any) -> np.ndarray:
         want = (self.height, self.width)
         # the shape first: converting a wrong-sized image to float64 could exhaust memory
@@ -170,8 +195,44 @@ class Camera:
 
     @property
     def aspect(self) -> float:
-        """``W / H``."""
-        return self.width / self.height
+        """``W / H`` of the frame (of the whole frame for a crop)."""
+        fw, fh = self.frame_size
+        return fw / fh
+
+    @property
+    def frame_size(self) -> tuple[int, int]:
+        """``(W, H)`` of the frame: this camera's size, or the whole frame's for a crop."""
+        return (self.width, self.height) if self.window is None else self.window[2:]
+
+    @property
+    def origin(self) -> tuple[int, int]:
+        """The frame pixel of this camera's pixel (0, 0): (0, 0) but for a crop."""
+        return (0, 0) if self.window is None else self.window[:2]
+
+    def crop(self, x: int, y: int, width: int, height: int) -> "Camera":
+        """The ``width`` x ``height`` pixels from pixel ``(x, y)`` of this camera's image,
+        as a camera whose every per-pixel quantity equals this one's there."""
+        width, height = _size(width, "width"), _size(height, "height")
+        for v in (x, y):
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+                raise BeamslError(f"a crop's corner must be whole numbers, got {_shown(v)}",
+                                  _WHERE)
+        if x < 0 or y < 0 or x + width > self.width or y + height > self.height:
+            raise BeamslError(f"a {width} x {height} crop at ({x}, {y}) does not fit in the "
+                              f"{self.width} x {self.height} image", _WHERE)
+        x, y = int(x), int(y)
+        depth = None if self.depth is None else \
+            np.asarray(self.depth)[y:y + height, x:x + width].copy()
+        ox, oy = self.origin
+        return replace(self, width=width, height=height, depth=depth,
+                       window=(ox + x, oy + y, *self.frame_size))
+
+    def pixel_ids(self) -> np.ndarray:
+        """(H, W) int64: each pixel's index ``y * W + x`` in the frame (the whole frame's,
+        for a crop), which names the pixel wherever it is rendered."""
+        (ox, oy), fw = self.origin, self.frame_size[0]
+        rows = np.arange(oy, oy + self.height, dtype=np.int64)
+        return rows[:, None] * fw + np.arange(ox, ox + self.width, dtype=np.int64)[None, :]
 
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(forward, right, true_up)`` as float64 unit vectors, per docs/geometry.md."""
@@ -181,10 +242,14 @@ class Camera:
         return f, r, t
 
     def plane_coords(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Image-plane coordinates ``(x, y)`` (at distance 1 along forward) of pixels."""
+        """Image-plane coordinates ``(x, y)`` (at distance 1 along forward) of this camera's
+        pixels (a crop's: of the frame pixels they are)."""
         k = self.tan_half_fov
-        x = (2.0 * (np.asarray(px, dtype=np.float64) + 0.5) / self.width - 1.0) * k * self.aspect
-        y = (1.0 - 2.0 * (np.asarray(py, dtype=np.float64) + 0.5) / self.height) * k
+        (ox, oy), (fw, fh) = self.origin, self.frame_size
+        px = np.asarray(px, dtype=np.float64) + ox
+        py = np.asarray(py, dtype=np.float64) + oy
+        x = (2.0 * (px + 0.5) / fw - 1.0) * k * self.aspect
+        y = (1.0 - 2.0 * (py + 0.5) / fh) * k
         return x, y
 
     def ray_directions(self) -> np.ndarray:
@@ -204,6 +269,9 @@ class Camera:
 
     def with_size(self, width: int, height: int) -> "Camera":
         """The same camera at another resolution (a depth image is resampled nearest)."""
+        if self.window is not None:
+            raise BeamslError("a crop cannot be resized: resize the frame's camera, then "
+                              "crop it", _WHERE)
         width = _size(width, "width")
         height = _size(height, "height")
         depth = None

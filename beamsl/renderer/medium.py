@@ -116,38 +116,3 @@ class Medium:
         with np.errstate(invalid="ignore"):
             tau = self.sigma_t * length[:, None]
         return np.exp(-np.where(np.isnan(tau), 0.0, tau))  # 0 * inf: no extinction
-
-    @classmethod
-    def from_target_colors(cls, c1: object, c2: object, power: object | None = None,
-                           albedo: object | None = None, z: float = 0.0,
-                           phase: str = "isotropic", g: float = 0.0) -> tuple["Medium", np.ndarray]:
-        """Section 5: the medium (and beam power) that give colour ``c1`` at a beam's
-        start and ``c2`` one unit along it, seen perpendicularly from distance ``z``.
-
-        With ``power`` fixed (Eq. 6): sigma_t = -log(C2/C1), sigma_s = (C1/Phi)(C1/C2)^z.
-        With ``albedo`` instead (Eq. 7): sigma_s = -albedo log(C2/C1),
-        Phi = (C1/sigma_s)(C1/C2)^z.  Returns (medium, power).  Needs 0 < C2 < C1.
-        """
-        z = _scalar(z, "target distance z", 0.0, math.inf, closed=True)
-        c1a = _rgb(c1, "target color C1", positive=True)
-        c2a = _rgb(c2, "target color C2", positive=True)
-        if np.any(c2a >= c1a):
-            raise BeamslError("target colours need C2 < C1 in every channel for a physical "
-                              f"medium (C1={c1a.tolist()}, C2={c2a.tolist()})")
-        sigma_t = -np.log(c2a / c1a)
-        ratio = (c1a / c2a) ** z
-        if (power is None) == (albedo is None):
-            raise BeamslError("give exactly one of 'power' and 'albedo' with target colours")
-        if power is not None:
-            phi = _rgb(power, "power", positive=True)
-            sigma_s = c1a / phi * ratio
-            if np.any(sigma_s > sigma_t + 1e-12):
-                raise BeamslError("these target colours need sigma_s > sigma_t (albedo > 1): "
-                                  "raise the beam power or lower C1")
-        else:
-            alb = _rgb(albedo, "albedo", positive=True)
-            if np.any(alb > 1):
-                raise BeamslError(f"albedo must be in (0, 1], got {alb.tolist()}")
-            sigma_s = alb * sigma_t
-            phi = c1a / sigma_s * ratio
-        return cls(sigma_s, np.maximum(sigma_t - sigma_s, 0.0), phase, g), phi

@@ -5,7 +5,7 @@ import hashlib
 import os
 import time
 from collections import OrderedDict
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -160,31 +160,37 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     queue = cl.CommandQueue(ctx)
     seg, culled, cull_bound = _segments(binding, beams, camera)
     W, H = camera.width, camera.height
-    tiles_x, tiles_y = -(-W // options.tile), -(-H // options.tile)
     tmax = camera.ray_tmax()
     has_depth = camera.depth is not None
     t_b = time.perf_counter()
     offsets, items, pairs = _tile_lists(seg, camera, options, tmax if has_depth else None)
     t_bin = time.perf_counter() - t_b
+    # the kernel works in frame pixels (a crop's rays are its frame's): it runs the crop's
+    # tiles of the frame's tile grid, into buffers spanning the frame's rows down to the crop's
+    (ox, oy), (FW, FH) = camera.origin, camera.frame_size
+    offsets, launch = _frame_tiles(camera, options.tile, offsets)
+    tiles_x = -(-FW // options.tile)
     beam_buf, ids = pack_beams(seg, ks)
     mf = cl.mem_flags
-    out = np.zeros((H, W, 3), dtype=np.float32)
-    out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, out.nbytes)
+    out = np.zeros((H, FW, 3), dtype=np.float32)
+    out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, (oy + H) * FW * 3 * 4)
     f, r, u = camera.basis()
     with np.errstate(over="ignore"):  # ray ends past float32's range: unbounded (inf)
-        tmax32 = np.asarray(tmax, dtype=np.float32).reshape(-1)
-    depth_buf = _upload(ctx, tmax32 if has_depth else np.zeros(1, np.float32))
+        tmax32 = np.asarray(tmax, dtype=np.float32)
+    if has_depth and camera.window is not None:
+        tmax32 = np.pad(tmax32, ((oy, 0), (ox, FW - ox - W)))
+    depth_buf = _upload(ctx, tmax32.reshape(-1) if has_depth else np.zeros(1, np.float32))
     beams_dev = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=beam_buf)
     ids_dev = _upload(ctx, ids)
     cam_pos = [np.float32(x) for x in camera.position]
     extra = shader_args(ctx, ks, binding)
     queue_prepass(prg, queue, ks, beams_dev, ids_dev, len(seg.radius), cam_pos, extra)
-    args: list[Any] = [out_buf, np.int32(W), np.int32(H), np.int32(tiles_x), np.int32(0),
+    args: list[Any] = [out_buf, np.int32(FW), np.int32(FH), np.int32(tiles_x), np.int32(0),
                        _upload(ctx, offsets), _upload(ctx, items), beams_dev, ids_dev,
                        np.int32(len(seg.radius)), depth_buf, np.int32(has_depth), *cam_pos,
                        *[np.float32(x) for x in f], *[np.float32(x) for x in r],
                        *[np.float32(x) for x in u],
-                       np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(W / H),
+                       np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(FW / FH),
                        *_box_args(binding.medium, camera), *extra]
     nan_buf = None
     if options.debug_nan:
@@ -193,19 +199,47 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
         args.append(nan_buf)
     kern.set_args(*args)
     t_r = time.perf_counter()
-    _launch_in_slices(ctx, queue, kern, offsets, ks.items_per_tile, options.progress)
-    cl.enqueue_copy(queue, out, out_buf)
+    _launch_in_slices(ctx, queue, kern, offsets, ks.items_per_tile, options.progress, launch)
+    cl.enqueue_copy(queue, out, out_buf, src_offset=oy * FW * 3 * 4)
     queue.finish()
+    if FW != W:
+        out = np.ascontiguousarray(out[:, ox:ox + W])
     t_render = time.perf_counter() - t_r
     stats: dict[str, Any] = {"backend": "opencl", "device": ctx.devices[0].name,
                              "segments": len(seg.radius), "pairs": pairs,
-                             "tiles": tiles_x * tiles_y, "build_s": t_build, "bin_s": t_bin,
+                             "tiles": -(-W // options.tile) * -(-H // options.tile),
+                             "build_s": t_build, "bin_s": t_bin,
                              "render_s": t_render, "total_s": time.perf_counter() - t0,
                              "lanes": options.lanes, "culled": culled,
                              "cull_error_bound": cull_bound}
     if nan_buf is not None:
-        stats.update(_nan_report(queue, nan_buf, W))
+        stats.update(_nan_report(queue, nan_buf, FW, (ox, oy)))
     return RenderResult(out, stats)
+
+
+def _frame_tiles(camera: Camera, tile: int, offsets: np.ndarray
+                 ) -> tuple[np.ndarray, list[range]]:
+    """A crop's per-tile list offsets (its own tile grid's) placed in its frame's tile grid,
+    empty outside it, and the runs of frame tiles to launch (one per tile row); a whole
+    frame's offsets as they are, and all its tiles.
+    A crop must be whole tiles of the frame's grid (bar the frame's last row and column),
+    so that each of its tiles is the frame's, with the same beams summed in order."""
+    (ox, oy), (fw, fh) = camera.origin, camera.frame_size
+    w, h = camera.width, camera.height
+    if camera.window is None:
+        return offsets, [range(len(offsets) - 1)]
+    if ox % tile or oy % tile or (w % tile and ox + w != fw) or (h % tile and oy + h != fh):
+        raise BeamslError(f"a {w} x {h} crop at ({ox}, {oy}) is not whole {tile} x {tile} "
+                          f"render tiles of its {fw} x {fh} frame", "camera")
+    tx, ty = -(-fw // tile), -(-fh // tile)
+    lx, ly = -(-w // tile), -(-h // tile)
+    counts = np.zeros((ty, tx), np.int64)
+    counts[oy // tile:oy // tile + ly, ox // tile:ox // tile + lx] = \
+        np.diff(offsets.astype(np.int64)).reshape(ly, lx)
+    full = np.zeros(tx * ty + 1, np.int32)
+    np.cumsum(counts.reshape(-1), out=full[1:])
+    first = (oy // tile) * tx + ox // tile
+    return full, [range(first + row * tx, first + row * tx + lx) for row in range(ly)]
 
 
 def _box_args(medium: Any, camera: Camera) -> list[Any]:
@@ -290,42 +324,50 @@ def shader_args(ctx: Any, ks: Any, binding: Binding,
 
 
 def _launch_in_slices(ctx: Any, queue: Any, kern: Any, offsets: np.ndarray, per_tile: int,
-                      progress: bool) -> None:
+                      progress: bool, spans: Sequence[range] | None = None) -> None:
     """Run ``kern`` over every tile, one work-group of ``per_tile`` items per tile, in
     slices of about SLICE_S seconds, so that the progress bar moves and a signal (Ctrl-C,
     SIGTERM) is acted on promptly: Python runs its handlers only between launches.  A tile
     costs its beam count plus one; the rate is measured as the render goes, not on the
-    first slice, which also builds the kernel for its work-group size."""
+    first slice, which also builds the kernel for its work-group size.  ``spans``: the
+    runs of tiles to launch (default: all of them)."""
     import pyopencl as cl
-    ntiles = len(offsets) - 1
+    spans = [range(len(offsets) - 1)] if spans is None else spans
     cost = np.cumsum(np.diff(offsets).astype(np.float64) + 1.0)
     min_tiles = 4 * max(1, int(ctx.devices[0].max_compute_units))
     rate = 0.0
-    done = 0
-    with Progress(ntiles, progress) as bar:
-        while done < ntiles:
-            before = cost[done - 1] if done else 0.0
-            end = int(np.searchsorted(cost, before + rate * SLICE_S, side="right"))
-            end = min(ntiles, max(end, done + (min_tiles if rate else max(min_tiles, 64))))
-            kern.set_arg(4, np.int32(done))
-            t_s = time.perf_counter()
-            cl.enqueue_nd_range_kernel(queue, kern, ((end - done) * per_tile,), (per_tile,))
-            queue.finish()
-            if done:
-                rate = (cost[end - 1] - before) / max(time.perf_counter() - t_s, 1e-4)
-            done = end
-            bar.update(done)
+    launched = 0
+    with Progress(sum(len(s) for s in spans), progress) as bar:
+        for span in spans:
+            done = span.start
+            while done < span.stop:
+                before = cost[done - 1] if done else 0.0
+                end = int(np.searchsorted(cost, before + rate * SLICE_S, side="right"))
+                end = min(span.stop, max(end, done + (min_tiles if rate else
+                                                      max(min_tiles, 64))))
+                kern.set_arg(4, np.int32(done))
+                t_s = time.perf_counter()
+                cl.enqueue_nd_range_kernel(queue, kern, ((end - done) * per_tile,),
+                                           (per_tile,))
+                queue.finish()
+                if launched:
+                    rate = (cost[end - 1] - before) / max(time.perf_counter() - t_s, 1e-4)
+                launched += end - done
+                done = end
+                bar.update(launched)
 
 
-def _nan_report(queue: Any, nan_buf: Any, width: int) -> dict[str, Any]:
-    """The first non-finite pixel and its segment, as the debug_nan kernel recorded them."""
+def _nan_report(queue: Any, nan_buf: Any, width: int,
+                origin: tuple[int, int] = (0, 0)) -> dict[str, Any]:
+    """The first non-finite pixel (of the image: a crop's own, the kernel recording frame
+    pixels ``width`` wide) and its segment, as the debug_nan kernel recorded them."""
     import pyopencl as cl
     rep = np.empty(2, dtype=np.int32)
     cl.enqueue_copy(queue, rep, nan_buf)
     queue.finish()
     if rep[0] < 0:
         return {}
-    return {"nan_pixel": (int(rep[0] % width), int(rep[0] // width)),
+    return {"nan_pixel": (int(rep[0] % width) - origin[0], int(rep[0] // width) - origin[1]),
             "nan_segment": int(rep[1])}
 
 

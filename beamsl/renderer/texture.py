@@ -1,4 +1,5 @@
-"""1D colour textures: loading, linear-filtered lookup with wrap modes, device packing.
+"""1D colour textures: loading, linear-filtered lookup with wrap modes, device packing;
+and the 2D surface textures of occluders (``SurfaceTexture``).
 
 A texture is one row of RGB texels.  Coordinate ``s`` runs over [0, 1] across the
 texture; texel ``i`` of ``W`` is centred at ``(i + 0.5) / W`` and lookups filter linearly
@@ -19,6 +20,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -139,7 +141,17 @@ def load_texture(path: str | os.PathLike[str], *, access: FileAccess = UNCONFINE
     in confined mode (``access``) files outside its folders, raise BeamslError naming the path
     (and the texel at fault).
     """
-    where = str(path)
+    def build(pixels: np.ndarray) -> Texture:
+        row = pixels[0]
+        return texture_from_array(row[:, :3] if row.shape[1] >= 3 else row[:, :1], str(path))
+
+    return _cached(path, access, str(path), _CACHE, build)
+
+
+def _cached(path: str | os.PathLike[str], access: FileAccess, where: str,
+            cache: dict[tuple[str, int, int], Any], build: Callable[[np.ndarray], Any]) -> Any:
+    """``build(pixels)`` of the image at ``path`` (read through ``access``), cached by
+    (resolved path, mtime, size) so an edited file is read again; errors name ``where``."""
     p = access.check(path, "texture", where)
     try:
         resolved = p.resolve()
@@ -147,23 +159,69 @@ def load_texture(path: str | os.PathLike[str], *, access: FileAccess = UNCONFINE
     except (OSError, RuntimeError, ValueError):
         raise BeamslError("texture file not found", where) from None
     key = (str(resolved), st.st_mtime_ns, st.st_size)
-    cached = _CACHE.get(key)
+    cached = cache.get(key)
     if cached is not None:
         return cached
     try:
         pixels = read_image(resolved)
     except BeamslError as e:  # named as written: /proc/self/mem, not /proc/<pid>/mem
-        raise BeamslError(e.message.replace(str(resolved), where), where) from None
-    row = pixels[0]
-    if row.shape[1] >= 3:
-        row = row[:, :3]
-    else:
-        row = row[:, :1]
-    tex = texture_from_array(row, where)
-    for stale in [k for k in _CACHE if k[0] == key[0]]:
-        del _CACHE[stale]
-    _CACHE[key] = tex
-    return tex
+        raise BeamslError(e.message.replace(str(resolved), str(path)), where) from None
+    value = build(pixels)
+    for stale in [k for k in cache if k[0] == key[0]]:
+        del cache[stale]
+    cache[key] = value
+    return value
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceTexture:
+    """A 2D RGB texture of a surface's albedo: ``texels`` (H, W, 3) float32, linear, row 0
+    the image's top.  Coordinates (u, v) follow OBJ, USD and Mitsuba: (0, 0) is the image's
+    bottom-left corner, (1, 1) its top-right; texel centres at ((i + 0.5) / W,
+    1 - (j + 0.5) / H), bilinear between the four nearest, repeating (periodic) both ways."""
+
+    texels: np.ndarray
+    path: str = "<memory>"
+
+    def lookup(self, uv: ArrayLike) -> np.ndarray:
+        """(n, 3) float64 RGB at the (n, 2) coordinates ``uv`` (non-finite reads as 0)."""
+        a = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        a = np.where(np.isfinite(a), a, 0.0)
+        h, w = self.texels.shape[:2]
+        x = (a[:, 0] - np.floor(a[:, 0])) * w - 0.5
+        y = (np.ceil(a[:, 1]) - a[:, 1]) * h - 0.5  # distance down from the top edge
+        x0, y0 = np.floor(x), np.floor(y)
+        fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+        i0, j0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
+        i1, j1 = (i0 + 1) % w, (j0 + 1) % h
+        t = self.texels
+        top = t[j0, i0] * (1.0 - fx) + t[j0, i1] * fx
+        bottom = t[j1, i0] * (1.0 - fx) + t[j1, i1] * fx
+        return top * (1.0 - fy) + bottom * fy
+
+
+_SURFACE_CACHE: dict[tuple[str, int, int], SurfaceTexture] = {}
+
+
+def load_surface_texture(path: str | os.PathLike[str], *, access: FileAccess = UNCONFINED,
+                         where: str | None = None) -> SurfaceTexture:
+    """A surface texture from an image file (linear colour, as ``load_texture``; grey
+    broadcast to RGB, alpha dropped; texels must be finite and in [0, 1], being albedos),
+    cached by (resolved path, mtime, size).  Bad files raise BeamslError naming ``where``."""
+    where = where if where is not None else str(path)
+
+    def build(pixels: np.ndarray) -> SurfaceTexture:
+        a = pixels[..., :3] if pixels.shape[2] >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+        a = np.ascontiguousarray(a, dtype=np.float32)
+        bad = ~np.isfinite(a) | (a < 0.0) | (a > 1.0)
+        if bad.any():
+            j, i, c = (int(v) for v in np.argwhere(bad)[0])
+            raise BeamslError(f"texel ({i}, {j}) channel {'RGB'[c]} is {a[j, i, c]}: an "
+                              "albedo texture holds values in [0, 1]", where)
+        a.setflags(write=False)
+        return SurfaceTexture(a, str(path))
+
+    return _cached(path, access, where, _SURFACE_CACHE, build)
 
 
 @dataclass

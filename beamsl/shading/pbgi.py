@@ -20,14 +20,19 @@ the exact sum, the reference.  Surface radiance is albedo / pi * E
 """
 from __future__ import annotations
 
+import functools
 import math
+import os
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 from ..base.diagnostics import BeamslError
+from ..base.inputs import UNCONFINED, FileAccess
+from ..compiler.shader import Shader, compile
 from ..generation.occluders import Occluders
+from ..lang.interp import Interpreter
 from ..renderer.beams import Beams
 from ..renderer.culling import phase_max
 from ..renderer.medium import Medium
@@ -36,28 +41,36 @@ from ..lang.shader_kinds import PHASE_MODELS
 WHERE = "pbgi"
 MAX_POINTS = 20_000_000      # samples one call may make (each is 9 float64s and more)
 PAIRS = 1 << 19              # (receiver, light) pairs evaluated at once: bounds temporaries
+POINTS_PER_RUN = 1 << 18       # beam samples one interpreter run shades
 SH_PAIRS = 1 << 16           # of which with spherical harmonics (72 coefficients each)
 INV_4PI = 1.0 / (4.0 * math.pi)
 
 
 # ------------------------------------------------------------------ phase function
 
+# the stdlib's phase(cos theta) is its one definition; the interpreter evaluates it here
+_PHASE_PROBE = "beamlight phase_probe() { emit = color(phase(v)); }"
+
+
+@functools.lru_cache(maxsize=1)
+def _phase_probe() -> Shader:
+    return compile(_PHASE_PROBE, filename="<phase>")
+
+
 def phase_function(medium: Medium, cos_t: np.ndarray) -> np.ndarray:
-    """The medium's phase function rho(cos theta), normalised over the sphere, as
-    stdlib/phase.bsl defines it (HG with g, Schlick with k = g, Rayleigh, isotropic);
-    theta is the angle between the direction of travel and the scattered direction."""
+    """The medium's phase function rho(cos theta), normalised over the sphere: the stdlib's
+    ``phase`` (stdlib/phase.bsl: HG with g, Schlick with k = g, Rayleigh, isotropic) run by
+    the float64 interpreter; theta is the angle between the direction of travel and the
+    scattered direction."""
     c = np.asarray(cos_t, dtype=np.float64)
-    model = PHASE_MODELS[medium.phase]
-    g = float(medium.g)
-    if model == PHASE_MODELS["hg"]:
-        d = 1.0 + g * g - 2.0 * g * c
-        return (1.0 - g * g) * INV_4PI / (d * np.sqrt(d))
-    if model == PHASE_MODELS["schlick"]:
-        d = 1.0 - g * c
-        return (1.0 - g * g) * INV_4PI / (d * d)
-    if model == PHASE_MODELS["rayleigh"]:
-        return 3.0 / (16.0 * math.pi) * (1.0 + c * c)
-    return np.full(c.shape, INV_4PI)
+    flat = c.reshape(-1)
+    if not flat.size:
+        return np.zeros(c.shape)
+    from ..renderer.bind import RenderOptions, scene_globals
+    shader = _phase_probe()
+    out = Interpreter(shader.program, {}, {}).run(
+        {**scene_globals(medium, RenderOptions()), "v": flat}, flat.size)["emit"]
+    return np.broadcast_to(out[0], flat.shape).reshape(c.shape)
 
 
 # ------------------------------------------------------------------ sampling the beams
@@ -90,20 +103,47 @@ def _positive(value: Any, name: str) -> float:
     return x
 
 
+PHYSICAL_BEAMLIGHT = "beamlight physical() { }"
+
+
+@functools.lru_cache(maxsize=1)
+def physical_beamlight() -> Shader:
+    """The beamlight shader that defines nothing: every sample sends its physical power."""
+    return compile(PHYSICAL_BEAMLIGHT, filename="<physical beamlight>")
+
+
+def check_beamlight(shader: Shader, where: str) -> None:
+    """Refuse a shader of another kind where a beamlight shader belongs."""
+    kind = shader.result.kind
+    if kind.runner != "points":
+        span = shader.decl.span
+        raise BeamslError(f"'{shader.name}' is a {kind.name}, which {kind.role}: lighting "
+                          "surfaces from beams takes 'beamlight NAME(...) { emit = ...; }'",
+                          where or f"{span.file}:{span.line}:{span.col}")
+
+
 def beam_samples(beams: Beams, medium: Medium, spacing: float, seed: int = 0, *,
-                 jitter: bool = False, max_points: int = MAX_POINTS) -> BeamPoints:
+                 jitter: bool = False, max_points: int = MAX_POINTS,
+                 shader: Shader | None = None, params: Mapping[str, Any] | None = None,
+                 textures: Mapping[str, Any] | None = None, time: float = 0.0,
+                 frame: float = 0.0, access: FileAccess = UNCONFINED,
+                 base_dir: str | os.PathLike[str] | None = None) -> BeamPoints:
     """Point-sample every straight beam and curve segment of ``beams`` every ``spacing``
     of length (stratified: each segment is cut into ceil(length / spacing) equal
     intervals, one point each, at the interval's midpoint, or with ``jitter`` drawn from
     the interval in proportion to the light scattered there, from ``seed``).
 
-    A point's power is sigma_s times the exact integral of Phi(v) = power exp(-sigma_t v)
-    over its interval, v the arc length from the beam's start (curves: ``v0`` of the
-    segment plus the distance along it; the segment's power is the mean of its two
-    vertices', as the renderer uses it), so the samples' total is the beam's scattered
-    power sigma_s power (1 - exp(-sigma_t L)) / sigma_t whatever the spacing.  Beam radii
-    are ignored: the points lie on the axis."""
+    A point's power is the ``emit`` output of the beamlight ``shader`` (with ``params``,
+    ``textures``, ``time`` and ``frame``), run in the float64 interpreter once per point;
+    its default (stdlib/beamlight.bsl, and no shader) is sigma_s times the exact integral
+    of Phi(v) = power exp(-sigma_t v) over the point's interval, v the arc length from the
+    beam's start (curves: ``v0`` of the segment plus the distance along it; the segment's
+    power is the mean of its two vertices', as the renderer uses it), so the samples'
+    total is the beam's scattered power sigma_s power (1 - exp(-sigma_t L)) / sigma_t
+    whatever the spacing.  Beam radii are ignored: the points lie on the axis."""
     h = _positive(spacing, "spacing")
+    shader = shader if shader is not None else physical_beamlight()
+    check_beamlight(shader, "")
     seg = beams.segments(np.zeros(3), dtype=np.float64)
     length = seg.length.astype(np.float64)
     with np.errstate(over="ignore", invalid="ignore"):
@@ -119,18 +159,10 @@ def beam_samples(beams: Beams, medium: Medium, spacing: float, seed: int = 0, *,
     k = np.arange(n) - np.repeat(first, count)        # interval index within the segment
     dv = (length / np.maximum(count, 1))[idx]         # interval length
     a = k * dv                                        # interval start along the segment
-    s = medium.sigma_t                                # (3,)
-    sdv = s[None, :] * dv[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # integral of exp(-s t) over [0, dv): -expm1(-s dv) / s, dv where s = 0
-        frac = np.where(sdv > 0.0, -np.expm1(-sdv) / np.where(s > 0.0, s, 1.0)[None, :],
-                        dv[:, None])
-    v_start = seg.v0.astype(np.float64)[idx] + a
-    power = medium.sigma_s * seg.power[idx] * np.exp(-s[None, :] * v_start[:, None]) * frac
     if jitter:
         u = np.random.default_rng(seed).random(n)
         # t in [0, dv) with density proportional to exp(-s t), s the channels' mean
-        sm = float(np.mean(s))
+        sm = float(np.mean(medium.sigma_t))
         x = sm * dv
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.where(x > 1e-12, -np.log1p(u * np.expm1(-x)) / (sm if sm > 0 else 1.0),
@@ -139,7 +171,41 @@ def beam_samples(beams: Beams, medium: Medium, spacing: float, seed: int = 0, *,
     else:
         t = 0.5 * dv
     pos = seg.start[idx] + (a + t)[:, None] * seg.direction[idx]
+    power = _emit(shader, seg, idx, pos, seg.v0.astype(np.float64)[idx] + a, dv, medium,
+                  params, textures, time, frame, access, base_dir)
     return BeamPoints(pos, seg.direction[idx].copy(), power)
+
+
+def _emit(shader: Shader, seg: Any, idx: np.ndarray, pos: np.ndarray, v: np.ndarray,
+          dv: np.ndarray, medium: Medium, params: Mapping[str, Any] | None,
+          textures: Mapping[str, Any] | None, time: float, frame: float,
+          access: FileAccess, base_dir: str | os.PathLike[str] | None) -> np.ndarray:
+    """(n, 3) the beamlight shader's ``emit`` at the samples (finite, >= 0)."""
+    from ..renderer.bind import RenderOptions, bind, segment_attributes
+    options = RenderOptions(time=time, frame=frame)
+    binding = bind(shader, medium, params, textures, options, access=access,
+                   base_dir=base_dir, render_kind=False)
+    if not len(idx):
+        return np.zeros((0, 3))
+    per: dict[str, np.ndarray] = dict(
+        P=pos.T, v=v, dv=dv, beamID=seg.beam_id[idx].astype(np.int64), power=seg.power[idx].T,
+        radius=seg.radius[idx], length=seg.total_length[idx], beam_dir=seg.direction[idx].T,
+        beam_start=seg.beam_start[idx].T)
+    for name, a in segment_attributes(shader, seg).items():
+        per[name] = a[idx].T if a.ndim == 2 else a[idx]
+    interp = Interpreter(shader.program, binding.values, binding.textures)
+    out = np.empty((len(idx), 3))
+    for i0 in range(0, len(idx), POINTS_PER_RUN):
+        i1 = min(len(idx), i0 + POINTS_PER_RUN)
+        env = {**binding.scene, **{k: a[..., i0:i1] for k, a in per.items()}}
+        out[i0:i1] = np.broadcast_to(interp.run(env, i1 - i0)["emit"].T, (i1 - i0, 3))
+    bad = ~np.isfinite(out) | (out < 0.0)
+    if bad.any():
+        i = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise BeamslError(f"beamlight '{shader.name}': emit is {out[i].tolist()} at the "
+                          f"sample {i} of beam {int(seg.beam_id[idx[i]])} (v = {v[i]:g}); "
+                          "it must be finite and >= 0", shader.program.main_file)
+    return out
 
 
 # ------------------------------------------------------------------ spherical harmonics

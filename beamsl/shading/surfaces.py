@@ -14,14 +14,16 @@ pixel's surface term adds to it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ..base.diagnostics import BeamslError
+from ..base.inputs import UNCONFINED, FileAccess
 from ..generation.lights import Light
 from ..generation.occluders import Occluders
+from ..generation.photons import SurfacePhotons
 from ..generation.sampling import unit_samples
 from ..renderer.beams import Beams
 from ..renderer.camera import Camera
@@ -50,20 +52,30 @@ class SurfaceImage:
 @dataclass
 class BeamLight:
     """How beams light surfaces (docs/pbgi.md): sample spacing along the beams, the
-    cluster tree's opening angle, shadow rays to the clusters, and a gain."""
+    cluster tree's opening angle, shadow rays to the clusters, a gain, and the beamlight
+    shader (a compiled ``Shader``; None: physically based) with its parameters that says
+    what each beam sample sends."""
 
     spacing: float = 0.05
     theta: float = 0.3
     shadows: bool = True
     gain: float = 1.0
+    shader: Any = None
+    params: dict[str, Any] = field(default_factory=dict)
 
 
 def shade_surfaces(camera: Camera, occluders: Occluders | None, lights: Sequence[Light],
                    medium: Medium, *, samples: int = 16, seed: int = 0,
-                   beams: Beams | None = None, beam_light: BeamLight | None = None
+                   beams: Beams | None = None, beam_light: BeamLight | None = None,
+                   time: float = 0.0, frame: float = 0.0,
+                   textures: Mapping[str, Any] | None = None,
+                   access: FileAccess = UNCONFINED, base_dir: str | None = None,
+                   photons: SurfacePhotons | None = None, photon_map: Any = None
                    ) -> SurfaceImage:
     """The radiance the surfaces seen by ``camera`` send it, through ``medium``: lit by
-    ``lights``, and with ``beam_light`` by ``beams`` too."""
+    ``lights``, with ``beam_light`` by ``beams`` too (its shader at ``time`` and
+    ``frame``, with the scene's ``textures`` read under ``access`` from ``base_dir``), and
+    with ``photon_map`` (a photon_map.PhotonMap) by the surface ``photons``."""
     if isinstance(samples, bool) or not isinstance(samples, int) or \
             not 1 <= samples <= MAX_SAMPLES:
         raise BeamslError(f"'samples' must be an integer in 1..{MAX_SAMPLES}, got "
@@ -93,28 +105,50 @@ def shade_surfaces(camera: Camera, occluders: Occluders | None, lights: Sequence
         to_eye = medium.transmittance(origin[seen], d, hits.t[seen]) * hits.albedo[seen] \
             / math.pi
         if lights:
-            direct[seen] = to_eye * _irradiance(x, n, lights, medium, occluders, samples, seed)
+            pixels = camera.pixel_ids().reshape(-1)[seen]
+            direct[seen] = to_eye * _irradiance(x, n, lights, medium, occluders, samples, seed,
+                                                pixels)
         if beam_light is not None and beams is not None and len(beams):
             from .pbgi import beam_samples, indirect_irradiance
-            points = beam_samples(beams, medium, beam_light.spacing, seed=seed)
+            points = beam_samples(beams, medium, beam_light.spacing, seed=seed,
+                                  shader=beam_light.shader, params=beam_light.params,
+                                  textures=textures, time=time, frame=frame,
+                                  access=access, base_dir=base_dir)
             e = indirect_irradiance(x, n, points, medium, theta=beam_light.theta,
                                     occluders=occluders, shadow=beam_light.shadows)
             indirect[seen] = to_eye * beam_light.gain * e
+        if photon_map is not None and photons is not None and len(photons):
+            from .photon_map import photon_irradiance
+            indirect[seen] += to_eye * photon_irradiance(x, n, photons, photon_map)
     return SurfaceImage(direct.reshape(h, w, 3), indirect.reshape(h, w, 3),
                         hit.reshape(h, w), t_hit.reshape(h, w))
 
 
+def _pixel_shifts(pixels: np.ndarray, seed: int) -> np.ndarray:
+    """(m, 2) uniform numbers in [0, 1) for frame pixels ``pixels`` (ids, Camera.pixel_ids):
+    SplitMix64 of the id, so a pixel's are the same whichever pixels are shaded with it (an
+    image tile's, the whole frame's)."""
+    key = np.uint64((int(seed) * 0xD1B54A32D192ED03 + 1) % 2 ** 64)
+    z = np.asarray(pixels, np.uint64)[:, None] * np.uint64(2) + np.arange(2, dtype=np.uint64)
+    z = (z + key) * np.uint64(0x9E3779B97F4A7C15)  # uint64 arrays wrap, as SplitMix64 does
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return (z >> np.uint64(11)).astype(np.float64) * 2.0 ** -53
+
+
 def _irradiance(x: np.ndarray, n: np.ndarray, lights: Sequence[Light], medium: Medium,
-                occluders: Occluders, samples: int, seed: int) -> np.ndarray:
+                occluders: Occluders, samples: int, seed: int,
+                pixels: np.ndarray) -> np.ndarray:
     """E (m, 3) at surface points ``x`` with normals ``n`` from ``lights``: cosine,
-    shadows and transmittance included."""
+    shadows and transmittance included; ``pixels``: the frame pixel of each point."""
     total = np.zeros((len(x), 3))
     for k, light in enumerate(lights):
         count = 1 if type(light).__name__ in DELTA_LIGHTS else samples
         # each pixel's points: one stratified (Sobol') set, shifted by a random offset a
         # pixel (Cranley-Patterson), so neighbouring pixels' errors do not line up
         points = unit_samples(count, 2, seed + 7919 * k)
-        shift = unit_samples(len(x), 2, seed + 7919 * k + 1, "random")
+        shift = _pixel_shifts(pixels, seed + 7919 * k + 1)
         for s in range(count):
             w_l, dist, e = light.illuminate(x, (points[s] + shift) % 1.0)
             cos = np.einsum("ij,ij->i", n, w_l)

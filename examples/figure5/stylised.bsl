@@ -4,9 +4,12 @@
 //                              the physical ff so it stays in the same range)
 //   fb(v) = noise(v)           noisy attenuation along the beam
 shader figure5(
-    float rings = 5 [[ string help = "rings across the beam", float min = 0, float max = 20 ]],
-    float noise_scale = 2 [[ string help = "noise frequency along the beam", float min = 0 ]],
-    float gain = 6 [[ string help = "overall gain", interactive ]],
+    float rings = 5 [[ string help = "rings across the beam", float min = 0, float max = 20,
+                        float step = 0.5 ]],
+    float noise_scale = 2 [[ string help = "noise frequency along the beam", float min = 0,
+                              float max = 10, float step = 0.1 ]],
+    float gain = 6 [[ string help = "overall gain", float min = 0, float max = 20,
+                      float step = 0.1, interactive ]],
 )
 {
     ft = gain * power / radius * sin(rings * PI * u / radius)^2;
