@@ -1,6 +1,6 @@
 """Regenerates the examples' assets: the colour ramp texture, the spiral beam file, the
-door crack's polylines (OBJ), Figure 1's spiral and flower curves (USD) and Figure 7's
-teapot-like mesh (OBJ).
+door crack's polylines (OBJ), Figure 1's spiral and flower curves (USD), Figure 7's
+teapot-like mesh (OBJ) and the shot's floor tiles (PNG).
 
     python examples/make_assets.py
 """
@@ -135,9 +135,25 @@ def teapot() -> None:
     mesh.export(HERE / "figure7" / "teapot.obj")
 
 
+def tiles(n: int = 128, count: int = 4) -> None:
+    """Stone floor tiles: a warm and a cool albedo in a checkerboard, with darker grout, as
+    an sRGB PNG (beamsl decodes it to linear albedos)."""
+    x = (np.arange(n) + 0.5) / n * count
+    u, v = np.meshgrid(x, x)
+    warm, cool, grout = np.array([0.78, 0.66, 0.52]), np.array([0.45, 0.5, 0.55]), 0.18
+    check = ((np.floor(u) + np.floor(v)) % 2)[..., None]
+    rgb = warm * check + cool * (1 - check)
+    edge = np.minimum(np.abs(u - np.round(u)), np.abs(v - np.round(v)))[..., None] < 0.03
+    rgb = np.where(edge, grout, rgb).astype(np.float32)
+    buf = oiio.ImageBuf(rgb ** (1 / 2.2))  # roughly sRGB-encoded, as a photographed texture
+    buf.set_write_format(oiio.UINT8)
+    buf.write(str(HERE / "shot" / "tiles.png"))
+
+
 if __name__ == "__main__":
     ramp()
     spirals()
     door_crack()
     figure1_curves()
     teapot()
+    tiles()

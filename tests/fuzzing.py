@@ -916,6 +916,9 @@ EXAMPLES = ("spot_fog", "figure4", "figure5", "revival")
 LIGHT_EXAMPLES = ("sphere_shadow", "lit_box")
 # scenes whose beams come from generator shaders on emitters (the "scene+generators" kind)
 GENERATOR_EXAMPLES = ("door_crack", "torch", "figure1")  # figure7's beam light is slow
+# a shot's scene: textured surfaces, photon-mapped indirect light, automatic radii and the
+# film's filter (the "scene+shot" kind)
+SHOT_EXAMPLES = ("shot",)
 PATH_TRICKS = ["/dev/zero", "../../etc/passwd", "/etc/passwd", "a\nb", "*/", "d*/x", "",
                ".", "/", "\u00e9", "\ud800", "x" * 10000, "/proc/self/mem", "scene.json.",
                "~/x", "\x00", "C:\\x", "ramp.png", "spirals.npz", "physical.bsl", "crack.obj",
@@ -1589,6 +1592,7 @@ GENERATORS["shader+loop"] = lambda cid, folder: gen_shader(cid, folder, loop=Tru
 GENERATORS["scene+lights"] = lambda cid, folder: gen_scene(cid, folder, examples=LIGHT_EXAMPLES)
 GENERATORS["scene+generators"] = lambda cid, folder: gen_scene(cid, folder,
                                                                examples=GENERATOR_EXAMPLES)
+GENERATORS["scene+shot"] = lambda cid, folder: gen_scene(cid, folder, examples=SHOT_EXAMPLES)
 GENERATORS["scene+lights+cl"] = lambda cid, folder: gen_scene(cid, folder, examples=LIGHT_EXAMPLES,
                                                               opencl=True)
 

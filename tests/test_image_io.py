@@ -243,7 +243,7 @@ def test_strip_by_strip_writes_match_a_whole_image_write(tmp_path: Path, name: s
                               str(ref))
         pixels = a
         if not name.endswith(".exr"):
-            pixels = images._encode_srgb(a, False, str(ref))
+            pixels = images.encode_srgb(a, False, str(ref))
             spec.attribute("oiio:ColorSpace", images.SRGB_SPACE)
         out = oiio.ImageOutput.create(str(ref))
         assert out.open(str(ref), spec) and out.write_image(pixels) and out.close()

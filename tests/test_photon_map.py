@@ -122,7 +122,33 @@ def test_scene_key_adds_the_indirect_term(tmp_path: Path) -> None:
     with pytest.raises(BeamslError, match="surfaces.photons: surface photons come from"):
         load_scene(path)
     data["beams"] = {"generator": "lights", "count": 100, "radius": 0.05}
+    data["surfaces"] = {"photons": {}, "beam_light": {}}
+    path.write_text(json.dumps(data))
+    with pytest.raises(BeamslError, match="'photons' and 'beam_light' both light"):
+        load_scene(path)
     data["surfaces"] = {"photons": {"k": 0}}
     path.write_text(json.dumps(data))
     with pytest.raises(BeamslError, match=r"surfaces.photons.k"):
         load_scene(path)
+
+
+def test_shot_example(tmp_path: Path) -> None:
+    """examples/shot at a small size and photon count: the textured floor's tiles show in
+    the direct layer, the photons light it indirectly, and the layers add up to the image."""
+    root = Path(__file__).resolve().parents[1] / "examples" / "shot"
+    data = json.loads((root / "scene.json").read_text())
+    data["camera"]["width"], data["camera"]["height"] = 64, 36
+    data["beams"]["count"] = 20000
+    data.pop("output")
+    for f in root.iterdir():
+        (tmp_path / f.name).write_bytes(f.read_bytes())
+    (tmp_path / "scene.json").write_text(json.dumps(data))
+    res = load_scene(tmp_path / "scene.json").render(layers=("beams", "direct", "indirect"))
+    lay = {k: v.astype(np.float64) for k, v in res.layers.items()}
+    np.testing.assert_allclose(lay["beams"] + lay["direct"] + lay["indirect"], res.image,
+                               rtol=1e-5, atol=1e-6)
+    assert 0.05 < lay["indirect"].sum() / lay["direct"].sum() < 1.0  # unlit floor sees the fog
+    floor = lay["direct"][30:, :, :]  # the floor's rows: the tiles' two colours
+    warm = floor[..., 0] / np.maximum(floor[..., 2], 1e-12)
+    lit = floor.max(axis=2) > 0.2 * floor.max()
+    assert warm[lit].max() > 1.5 * warm[lit].min()

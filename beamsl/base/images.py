@@ -95,7 +95,9 @@ def _spec(width: int, height: int, channels: int, fmt: str,
     return spec
 
 
-def _encode_srgb(a: np.ndarray, allow_nonfinite: bool, where: str) -> np.ndarray:
+def encode_srgb(a: np.ndarray, allow_nonfinite: bool, where: str) -> np.ndarray:
+    """Linear pixels clamped to [0, 1] and encoded as sRGB (float32); with
+    ``allow_nonfinite``, NaN is black and +inf white."""
     if allow_nonfinite:
         a = np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=0.0)
     a = np.clip(a, 0.0, 1.0)
@@ -104,6 +106,19 @@ def _encode_srgb(a: np.ndarray, allow_nonfinite: bool, where: str) -> np.ndarray
         raise BeamslError(f"cannot write image: sRGB conversion failed: {out.geterror()}",
                           where)
     return np.asarray(out.get_pixels(oiio.FLOAT), dtype=np.float32).reshape(a.shape)
+
+
+def png_bytes(rgb: np.ndarray, where: str = "image") -> bytes:
+    """Linear (H, W, 3) pixels as an 8-bit sRGB PNG in memory, as ``write_image`` writes a
+    ``.png`` (clamped to [0, 1]; NaN black, +inf white); encoded by pillow."""
+    import io
+
+    from PIL import Image
+    a = encode_srgb(np.ascontiguousarray(rgb, dtype=np.float32), True, where)
+    buf = io.BytesIO()
+    Image.fromarray(np.clip(a * 255.0 + 0.5, 0, 255).astype(np.uint8), "RGB").save(
+        buf, "PNG", compress_level=3)
+    return buf.getvalue()
 
 
 def layer_channels(name: str, n: int) -> list[str]:
@@ -172,7 +187,7 @@ def write_image(path: str | os.PathLike[str], rgb: np.ndarray,
     if names:
         spec.channelnames = (("R", "G", "B") if c - len(names) == 3 else ("Y",)) + tuple(names)
     if fmt != "exr":
-        a = _encode_srgb(a, allow_nonfinite, where)
+        a = encode_srgb(a, allow_nonfinite, where)
         spec.attribute("oiio:ColorSpace", SRGB_SPACE)
     with atomic_output(path, "image") as tmp:
         _write_pixels(tmp, spec, a, where)

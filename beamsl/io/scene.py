@@ -587,6 +587,10 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
         if "beam_light" in surf else None
     photon_map = None
     if "photons" in surf:
+        if "beam_light" in surf:
+            raise BeamslError("surfaces: 'photons' and 'beam_light' both light the surfaces "
+                              "with what the fog scatters (photons that scattered, and the "
+                              "beams' point samples): choose one", where)
         if not world.surface_photons:
             raise BeamslError("surfaces.photons: surface photons come from the 'lights' beam "
                               "generator with occluders, and this scene has none", where)
@@ -792,7 +796,16 @@ def _radius(spec: dict[str, Any], beams: Beams, world: _World) -> Beams:
     if "radius" in spec or world.camera is None:
         return beams
     world.auto_radius = True
-    return auto_radius(beams, world.camera)
+    depth = beams.attributes.get("depth")
+    if depth is None or beams.curves is not None or len(np.unique(depth)) < 2:
+        return auto_radius(beams, world.camera)
+    # each scattering order is an estimate of its own, as dense as its own beams
+    radius = np.empty(len(beams.length))
+    for d in np.unique(depth):
+        at = np.flatnonzero(depth == d)
+        radius[at] = auto_radius(beams.subset(at), world.camera).radius
+    return Beams(beams.start, beams.direction, beams.length, radius, beams.power,
+                 beams.beam_id, beams.attributes)
 
 
 def _render_options(keys: Mapping[str, Any], auto: bool) -> dict[str, Any]:

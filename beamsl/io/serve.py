@@ -44,7 +44,6 @@ import sys
 import threading
 import time
 import webbrowser
-import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -57,7 +56,7 @@ from aiohttp import WSMsgType, web
 from ..base.atomic import atomic_write_text
 from ..base.diagnostics import BeamslError, CompileError, Diagnostic, SourceCache, \
     format_diagnostic
-from ..base.images import _encode_srgb
+from ..base.images import png_bytes
 from ..base.inputs import MAX_SCENE_BYTES, MAX_SOURCE_BYTES, read_limited
 from ..compiler.shader import Shader, compile as bsl_compile
 from ..lang.types import Type
@@ -387,20 +386,9 @@ def _diagnostics(diags: list[Diagnostic], sources: SourceCache | None,
 
 
 def encode_png(rgb: np.ndarray) -> bytes:
-    """Linear (H, W, 3) radiance as an 8-bit sRGB PNG, clamped to [0, 1] as ``beamslc
-    render -o x.png`` writes it (non-finite pixels: NaN black, +inf white)."""
-    a = _encode_srgb(np.ascontiguousarray(rgb, dtype=np.float32), True, "preview")
-    a8 = np.clip(a * 255.0 + 0.5, 0, 255).astype(np.uint8)
-    h, w = a8.shape[:2]
-    rows = np.zeros((h, 1 + 3 * w), dtype=np.uint8)  # filter byte 0 (none) on every row
-    rows[:, 1:] = a8.reshape(h, -1)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
-
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(rows.tobytes(), 3)) + chunk(b"IEND", b""))
+    """Linear (H, W, 3) radiance as an 8-bit sRGB PNG, as ``beamslc render -o x.png``
+    writes it."""
+    return png_bytes(rgb, "preview")
 
 
 _WS = re.compile(r"[ \t\n\r]*")
