@@ -17,10 +17,15 @@ faster):
 2. the vectorised NumPy Equation 3 (only where pixels x beams fits the plan's budget);
 3. the OpenCL ray marcher at equal error: the step count whose error against the
    quadrature matches beamsl's, found by doubling then bisection;
-4. the hand-written C loop (gcc -O3 -march=native, OpenMP) given beamsl's own tile lists
-   and doing its per-block wedge test: compared kernel to kernel.
+4. the hand-written C renderer (benchmarks/peers/beams_omp.c, gcc -O3 -march=native,
+   OpenMP, AVX2): the same estimate as beamsl's physical shader (clipped chords included)
+   with its own binning and 8-lane evaluation, compared whole render to whole render.
 
-Also: warm start-up (two fresh processes sharing one PoCL cache: cold, then cache hit),
+Per row also: hit pairs, evaluated lanes and lane efficiency (beamsl's and the C peer's),
+beamsl's binning share and the row's peak memory (every row runs in a child process).
+Also: an interactive-edit loop, the automatic radius's error against a filtered reference,
+
+warm start-up (two fresh processes sharing one PoCL cache: cold, then cache hit),
 peak memory of the dense scene (its configurations run in child processes), and whether
 PoCL's compiled kernels use vector registers (objdump on the binaries in $POCL_CACHE_DIR).
 Writes a Markdown report (``--markdown``), the raw numbers (``--json``) and a PNG plot of
@@ -52,7 +57,6 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 import beamsl  # noqa: E402
-from beamsl.renderer.binning import bin_segments  # noqa: E402
 
 from benchmarks import scenes  # noqa: E402
 
@@ -88,6 +92,12 @@ class Plan:
     max_steps: int = 1 << 14    # the ray marcher's search stops here
     startup_size: tuple[int, int, int] = (64, 36, 500)
     ablation_size: tuple[int, int, int] = (1280, 720, 10000)
+    edit_size: tuple[int, int, int] = (640, 360, 10000)
+    edit_repeats: int = 10
+    # the filtered-reference accuracy of the automatic radius: image side, quadrature rays
+    # per pixel side, beam counts
+    accuracy: tuple[int, int, tuple[int, ...]] = (128, 8, (1000, 10000, 100000, 1000000))
+    isolate: bool = True        # every row in a child process (its own peak memory); else dense only
 
 
 def _c(scene: str, res: tuple[int, int], counts: Sequence[int],
@@ -100,10 +110,12 @@ PLANS = {
     "smoke": Plan("smoke", tuple(_c("spot", (64, 36), [200, 800]) + _c("curved", (64, 36), [60])
                                  + _c("dense", (96, 54), [3000])),
                   numpy_pairs=2e6, unopt_seconds=0.3, max_steps=1 << 12,
-                  startup_size=(32, 18, 100), ablation_size=(64, 36, 200)),
+                  startup_size=(32, 18, 100), ablation_size=(64, 36, 200),
+                  edit_size=(64, 36, 500), edit_repeats=3, accuracy=(16, 2, (300,)),
+                  isolate=False),
     "quick": Plan("quick", tuple(_c("spot", LOW, [1000, 10000]) + _c("spot", HD, [10000])
                                  + _c("curved", LOW, [1000, 4000]) + _c("dense", HD, [100000])),
-                  numpy_pairs=6e7, unopt_seconds=3.0),
+                  numpy_pairs=6e7, unopt_seconds=3.0, accuracy=(128, 8, (1000, 10000, 100000))),
     "full": Plan("full", tuple(_c("spot", LOW, [1000, 10000, 100000, 1000000])
                                + _c("spot", LOW, [10000], [0.5, 2.0, 4.0])
                                + _c("spot", HD, [1000, 10000, 100000])
@@ -144,9 +156,15 @@ class Row:
     march_steps: int | None = None
     march_s: float | None = None
     march_error: float | None = None
-    handc_kernel_s: float | None = None
-    handc_ratio: float | None = None         # hand C kernel / beamsl kernel, paired runs
+    handc_s: float | None = None             # hand C whole render (rays, binning, evaluation)
+    handc_bin_s: float | None = None
+    handc_ratio: float | None = None         # hand C / beamsl whole render, paired runs
     handc_error: float | None = None
+    handc_rel_l2: float | None = None        # hand C image against beamsl's, whole image
+    handc_lanes: int | None = None
+    hits: int | None = None                  # (pixel, beam) pairs with a sample (hand C's count)
+    beamsl_lanes: int | None = None          # lanes beamsl's kernel evaluates
+    beamsl_lanes_source: str | None = None   # "stats" or "host model"
     max_rss_mb: float | None = None
     notes: list[str] = field(default_factory=list)
 
@@ -213,8 +231,8 @@ class Bench:
             self.binaries.setdefault(path, f"{key} ({cam.width}x{cam.height})")
 
     def time_beamsl(self, scene: Any, beams: beamsl.Beams, cam: beamsl.Camera,
-                    opts: dict[str, bool]) -> tuple[Timing, np.ndarray]:
-        """Median timing of warm renders, and the last image."""
+                    opts: dict[str, bool]) -> tuple[Timing, np.ndarray, dict[str, Any]]:
+        """Median timing of warm renders, the last image and its stats."""
         self.warm_up(scene, beams, cam, opts)
 
         def run() -> tuple[Any, float]:
@@ -222,7 +240,7 @@ class Bench:
             return res, res.stats["total_s"]
 
         runs = _repeat(run)
-        return _median_timing([r.stats for r, _ in runs]), runs[-1][0].image
+        return _median_timing([r.stats for r, _ in runs]), runs[-1][0].image, runs[-1][0].stats
 
     def unoptimised(self, scene: Any, beams: beamsl.Beams, cam: beamsl.Camera,
                     row: Row) -> None:
@@ -234,12 +252,12 @@ class Bench:
                             cam, UNOPTIMISED)
         predicted = probe.stats["render_s"] * len(beams) / probe_n
         if predicted <= self.plan.unopt_seconds:
-            timing, _ = self.time_beamsl(scene, beams, cam, UNOPTIMISED)
+            timing, _, _ = self.time_beamsl(scene, beams, cam, UNOPTIMISED)
             row.unopt_s = timing.total
             return
         n = max(probe_n, int(len(beams) * self.plan.unopt_seconds / predicted))
         subset = beams.subset(np.sort(rng.permutation(len(beams))[:n]))
-        timing, _ = self.time_beamsl(scene, subset, cam, UNOPTIMISED)
+        timing, _, _ = self.time_beamsl(scene, subset, cam, UNOPTIMISED)
         full_pairs = len(beams.segments(cam.position)) * timing.pairs // timing.segments
         row.unopt_s = timing.total * full_pairs / timing.pairs
         row.unopt_scaled_from = n / len(beams)
@@ -297,30 +315,56 @@ class Bench:
         row.march_error = self.march(scene, cam, hi, ref, stride)[0]
         row.march_s = float(np.median([s for _, s in _repeat(run)]))
 
-    def hand_c(self, scene: Any, beams: beamsl.Beams, cam: beamsl.Camera,
+    def hand_c(self, scene: Any, beams: beamsl.Beams, cam: beamsl.Camera, image: np.ndarray,
                ref: np.ndarray | None, stride: int, row: Row) -> None:
-        """Peer 4 on beamsl's own tile lists (straight beams: segment i is beam i)."""
+        """Peer 4, whole render against whole render (its binning included)."""
         from benchmarks.peers.hand_c import render_hand_c
-        bins = bin_segments(beams.segments(cam.position), cam, tile=TILE)
         medium = scene.peer_medium
-
-        # On a shared machine the load drifts, so where beamsl is quick enough its kernel is
-        # timed again alternating with the C peer, and the ratio is the median of the pairs.
+        # On a shared machine the load drifts, so where beamsl is quick enough it is timed
+        # again alternating with the C peer, and the ratio is the median of the pairs.
         pairs = 3 if row.beamsl.total < 3.0 else 2 if row.beamsl.total < 15.0 else 0
-        c_times, ratios = [], []
-        image = None
+        render_hand_c(beams, cam, medium)  # builds the library and warms its pages
+        runs, ratios = [], []
         for _ in range(max(pairs, 1)):
-            mine = (self.render(scene, beams, cam, OPTIMISED).stats["render_s"] if pairs
-                    else row.beamsl.kernel)
-            result = render_hand_c(beams, cam, medium, TILE, bins.tile_offsets,
-                                   bins.tile_items)
-            image = result.image
-            c_times.append(result.seconds)
+            mine = (self.render(scene, beams, cam, OPTIMISED).stats["total_s"] if pairs
+                    else row.beamsl.total)
+            result = render_hand_c(beams, cam, medium)
+            runs.append(result)
             ratios.append(result.seconds / mine)
-        row.handc_kernel_s = float(np.median(c_times))
+        result = runs[-1]
+        row.handc_s = float(np.median([r.seconds for r in runs]))
+        row.handc_bin_s = float(np.median([r.bin_s for r in runs]))
         row.handc_ratio = float(np.median(ratios))
+        row.handc_lanes, row.hits = result.lanes, result.hits
+        row.handc_rel_l2 = scenes.rel_l2(result.image, image)
         if ref is not None:
-            row.handc_error = scenes.rel_l2(scenes.subsample(image, stride), ref)
+            row.handc_error = scenes.rel_l2(scenes.subsample(result.image, stride), ref)
+
+    def beamsl_lanes(self, beams: beamsl.Beams, cam: beamsl.Camera, stats: dict[str, Any],
+                     row: Row) -> None:
+        """Lanes beamsl's kernel evaluates: its own count where its stats give one, else the
+        host model of its kernel (the tile lists of beamsl.renderer.binning, blocks of
+        RenderOptions.lanes pixels, those failing the wedge test skipped); None when neither
+        is available (a renamed function, a curved scene)."""
+        for key in ("evaluated_lanes", "lanes_evaluated"):
+            if isinstance(stats.get(key), (int, np.integer)):
+                row.beamsl_lanes, row.beamsl_lanes_source = int(stats[key]), "stats"
+                return
+        try:
+            from beamsl.compiler.opencl_kernel import BLOCKS
+            from beamsl.renderer import binning
+            from benchmarks.peers.hand_c import wedge_lanes
+            seg = beams.segments(cam.position)
+            bins = binning.bin_segments(seg, cam, tile=TILE)
+            normal, bound = binning.beam_wedges(seg.start, seg.direction, seg.length,
+                                                seg.radius)
+            wedges = np.concatenate([normal, bound[:, None]], axis=1)
+            lanes = beamsl.RenderOptions().lanes
+            row.beamsl_lanes = wedge_lanes(cam, TILE, BLOCKS[lanes], bins.tile_offsets,
+                                           bins.tile_items, wedges)
+            row.beamsl_lanes_source = "host model"
+        except (ImportError, AttributeError, KeyError, TypeError, ValueError) as exc:
+            row.notes.append(f"beamsl lanes not counted ({type(exc).__name__}: {exc})"[:120])
 
     def numpy_peer(self, scene: Any, beams: beamsl.Beams, cam: beamsl.Camera,
                    ref: np.ndarray | None, stride: int, row: Row) -> None:
@@ -341,7 +385,7 @@ class Bench:
         radius = scene.radius(cfg.count, cfg.radius_scale)
         stride = scenes.stride_for(cfg.width)
         beams = scene.beams(cfg.count, radius)
-        timing, image = self.time_beamsl(scene, beams, cam, OPTIMISED)
+        timing, image, last_stats = self.time_beamsl(scene, beams, cam, OPTIMISED)
         row = Row(cfg, radius, None, timing)
         row.max_rss_mb = peak_rss_mb()
         ref = None
@@ -361,7 +405,8 @@ class Bench:
         if cfg.scene in ("spot", "dense"):
             if main_radius:
                 self.numpy_peer(scene, beams, cam, ref, stride, row)
-            self.hand_c(scene, beams, cam, ref, stride, row)
+            self.hand_c(scene, beams, cam, image, ref, stride, row)
+            self.beamsl_lanes(beams, cam, last_stats, row)
         if cfg.scene == "spot" and row.error is not None:
             self.equal_error_march(scene, cam, row.error, ref, stride, row)
         return row
@@ -499,9 +544,68 @@ def ablation(size: tuple[int, int, int], repeats: int = 3) -> list[dict[str, Any
     return out
 
 
+EDIT_SHADER = """\
+// the physical shader with an interactive gain: a kernel argument, so an edit rebuilds nothing
+shader edit_gain(float gain = 1 [[ float min = 0, float max = 4, interactive ]])
+{
+    ft = gain * ft;
+}
+"""
+
+
+def edit_loop(size: tuple[int, int, int], repeats: int) -> dict[str, Any]:
+    """An interactive parameter edit: the spot scene re-rendered with a new ``gain`` each
+    time, warm (the first render builds the kernel); the median wall time of ``repeats``
+    ``beamsl.render`` calls and of their ``total_s``."""
+    width, height, count = size
+    scene = scenes.SpotFog()
+    cam = scenes.camera(width, height)
+    beams = scene.beams(count, scene.radius(count))
+    shader = beamsl.compile(EDIT_SHADER)
+    beamsl.render(shader, beams, cam, scene.medium, params={"gain": 1.0})
+    walls, totals = [], []
+    for i in range(repeats):
+        start = time.perf_counter()
+        res = beamsl.render(shader, beams, cam, scene.medium, params={"gain": 1.0 + 0.1 * i})
+        walls.append(time.perf_counter() - start)
+        totals.append(res.stats["total_s"])
+    return dict(size=f"{width}x{height}, {_count(count)} beams", repeats=repeats,
+                wall_s=float(np.median(walls)), total_s=float(np.median(totals)),
+                min_wall_s=float(min(walls)))
+
+
+def auto_radius_accuracy(size: int, samples: int, counts: Sequence[int],
+                         filter_name: str = "gaussian") -> list[dict[str, Any]]:
+    """The default render's error against the filtered float64 reference: the spot in fog
+    at ``size`` x ``size``, beams with the automatic radius (``radius=None``), the film's
+    ``filter_name`` filter; the reference is benchmarks.accuracy's sub-pixel quadrature
+    developed with the same filter (beamsl.renderer.film)."""
+    from beamsl.generation.spot import spot_light_beams
+    from beamsl.renderer import film
+
+    from benchmarks.accuracy import sub_reference
+    scene = scenes.SpotFog()
+    cam = scenes.camera(size, size)
+    ref = film.develop(sub_reference(scene, size, samples), size, size, filter_name, 0.5,
+                       samples)
+    shader = beamsl.compile(scene.shader_source)
+    options = beamsl.RenderOptions(filter=filter_name)
+    lt = scene.light
+    out = []
+    for count in counts:
+        start = time.perf_counter()
+        beams = spot_light_beams(lt.position, lt.direction, lt.cone_angle, lt.power, count,
+                                 None, bounds=scene.bounds, seed=1, camera=cam)
+        image = beamsl.render(shader, beams, cam, scene.medium, options=options).image
+        out.append(dict(count=count, size=f"{size}x{size}", filter=filter_name,
+                        radius=float(np.median(beams.radius)),
+                        error=scenes.rel_l2(image, ref), seconds=time.perf_counter() - start))
+    return out
+
+
 def run_child_config(cfg: Config, plan: Plan, bench: "Bench") -> Row:
     """Measure ``cfg`` in a fresh process (so its peak memory is its own); its cold-compile
-    records and kernel binaries join ``bench``'s."""
+    records, kernel binaries and ray-marcher points join ``bench``'s."""
     proc = subprocess.run([sys.executable, "-m", "benchmarks.bench", "--plan", plan.name,
                            "--child-config", json.dumps(asdict(cfg))], cwd=REPO,
                           capture_output=True, text=True)
@@ -512,6 +616,11 @@ def run_child_config(cfg: Config, plan: Plan, bench: "Bench") -> Row:
     bench.cold += [c for c in data["cold"] if c["kernel"] not in seen]
     for path, label in data["binaries"].items():
         bench.binaries.setdefault(path, label)
+    for res, points in data.get("march", {}).items():
+        w, h = (int(x) for x in res.split("x"))
+        cache = bench.march_cache.setdefault((w, h), {})
+        for steps, err, seconds in points:
+            cache.setdefault(int(steps), (float(err), float(seconds)))
     return row_from_dict(data["row"])
 
 
@@ -554,11 +663,16 @@ def _err(e: float | None) -> str:
     return "-" if e is None else f"{e:.4f}"
 
 
+def _eff(hits: int | None, lanes: int | None) -> str:
+    return "-" if not hits or not lanes else f"{hits / lanes:.0%}"
+
+
 def results_table(rows: list[Row]) -> list[str]:
     """The main table, one line per configuration (Markdown)."""
-    head = ("| scene | res | beams | radius | error | beamsl ms | bin ms | kernel ms | pairs "
-            "| n | (1) unopt | (2) NumPy | (3) march steps | (3) march | (4) hand C kernel "
-            "| notes |")
+    head = ("| scene | res | beams | radius | error | beamsl ms | bin ms | bin share | kernel ms "
+            "| pairs | hits | beamsl lanes | beamsl lane eff | C lanes eff | peak MB | n "
+            "| (1) unopt | (2) NumPy | (3) march steps | (3) march | (4) hand C ms "
+            "| (4) hand C / beamsl | notes |")
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for row in rows:
         c, t = row.config, row.beamsl
@@ -566,16 +680,25 @@ def results_table(rows: list[Row]) -> list[str]:
         if row.unopt_scaled_from is not None:
             notes.append(f"(1) timed on {row.unopt_scaled_from:.3g} of the beams, "
                          f"scaled by pair count")
-        if row.max_rss_mb is not None and c.scene == "dense":
-            notes.append(f"peak RSS {row.max_rss_mb:.0f} MB")
+        if row.handc_rel_l2 is not None:
+            notes.append(f"(4) image vs beamsl {row.handc_rel_l2:.1e} rel L2")
+        lanes = row.beamsl_lanes
         out.append(
             f"| {c.scene} | {c.width}x{c.height} | {_count(c.count)} | {row.radius:.4g} "
-            f"| {_err(row.error)} | {_ms(t.total)} | {_ms(t.bin)} | {_ms(t.kernel)} "
-            f"| {t.pairs:.3g} | {t.repeats} | {_ratio(row.unopt_s, t.total)} "
+            f"| {_err(row.error)} | {_ms(t.total)} | {_ms(t.bin)} "
+            f"| {t.bin / t.total:.0%} | {_ms(t.kernel)} "
+            f"| {t.pairs:.3g} | {_sci(row.hits)} | {_sci(lanes)} | {_eff(row.hits, lanes)} "
+            f"| {_eff(row.hits, row.handc_lanes)} "
+            f"| {'-' if row.max_rss_mb is None else f'{row.max_rss_mb:.0f}'} "
+            f"| {t.repeats} | {_ratio(row.unopt_s, t.total)} "
             f"| {_ratio(row.numpy_s, t.total)} | {row.march_steps or '-'} "
-            f"| {_ratio(row.march_s, t.total)} | {_ratio(row.handc_ratio, 1.0)} "
-            f"| {'; '.join(notes)} |")
+            f"| {_ratio(row.march_s, t.total)} | {_ms(row.handc_s)} "
+            f"| {_ratio(row.handc_ratio, 1.0)} | {'; '.join(notes)} |")
     return out
+
+
+def _sci(n: int | None) -> str:
+    return "-" if n is None else f"{n:.3g}"
 
 
 def table(header: Sequence[str], body: Sequence[Sequence[Any]]) -> list[str]:
@@ -599,39 +722,79 @@ def target_lines(rows: list[Row]) -> list[str]:
     if hc:
         worst, wrow = min(hc, key=lambda x: x[0])
         best, brow = max(hc, key=lambda x: x[0])
-        out.append(f"- within 2x of (4) hand C (kernel vs kernel): hand C / beamsl from "
-                   f"{worst:.2f} ({wrow.config.label}) to {best:.2f} ({brow.config.label}); "
-                   f"{sum(x >= 0.5 for x, _ in hc)} of {len(hc)} rows within 2x")
-        tot = [(r.handc_kernel_s + r.beamsl.bin) / r.beamsl.total for _, r in hc]
-        out.append(f"  (hand C kernel + beamsl's binning) / beamsl total: "
-                   f"{min(tot):.2f} .. {max(tot):.2f}")
+        out.append(f"- hand C / beamsl, whole render (binning included): from {worst:.2f} "
+                   f"({wrow.config.label}) to {best:.2f} ({brow.config.label}); within "
+                   f"1.5x (>= 0.67) in {sum(x >= 1 / 1.5 for x, _ in hc)} of {len(hc)} rows")
+        big = [(x, r) for x, r in hc if r.config.scene in ("spot", "dense")
+               and r.config.count >= 10000 and (r.config.width, r.config.height) in (HD, FHD)]
+        if big:
+            out.append(f"  spot and dense rows at 1e4-1e6 beams, 1280x720 and 1920x1080: "
+                       f"{sum(x >= 1 / 1.5 for x, _ in big)} of {len(big)} within 1.5x")
     for r in rows:
         if r.config.scene == "dense" and r.config.count >= 1000000 and r.max_rss_mb:
-            out.append(f"- 1e6 beams at {r.config.width}x{r.config.height} within 2 GB: peak "
+            out.append(f"- 1e6 beams at {r.config.width}x{r.config.height} within 1 GB: peak "
                        f"RSS {r.max_rss_mb:.0f} MB -> "
-                       f"{'met' if r.max_rss_mb <= 2048 else 'NOT met'}")
+                       f"{'met' if r.max_rss_mb <= 1024 else 'NOT met'}")
     rm = [(r.march_s / r.beamsl.total, r) for r in rows if r.march_s]
     if rm:
         out.append(f"- faster than (3) at equal error: ray marcher / beamsl from "
                    f"{min(x for x, _ in rm):.2f} to {max(x for x, _ in rm):.2f}; beamsl faster "
                    f"in {sum(x > 1 for x, _ in rm)} of {len(rm)} rows")
+        for x, r in rm:
+            if x <= 1:
+                out.append(f"  the ray marcher is faster at {r.config.label}: {x:.2f}x "
+                           f"({r.march_steps} steps, {_ms(r.march_s)} ms, error "
+                           f"{_err(r.march_error)}; beamsl {_ms(r.beamsl.total)} ms, error "
+                           f"{_err(r.error)}, lane efficiency "
+                           f"{_eff(r.hits, r.beamsl_lanes)})")
     return out
 
 
 def report(plan: Plan, rows: list[Row], cold: list[dict[str, Any]],
            startup: list[dict[str, Any]], vectors: list[dict[str, Any]],
-           machine: str, ablations: list[dict[str, Any]] | None = None) -> list[str]:
+           machine: str, ablations: list[dict[str, Any]] | None = None,
+           edit: dict[str, Any] | None = None,
+           accuracy: list[dict[str, Any]] | None = None) -> list[str]:
     """The whole report as Markdown lines."""
     out = [f"## beamsl benchmark, plan '{plan.name}'", "", machine, "",
            "Times are milliseconds, medians of n repeats after a warm-up. Ratios are peer time "
-           "/ beamsl time (above 1: beamsl is faster); (4) compares kernel times, as the median "
-           "ratio of beamsl and C runs taken in turn (below 1: hand C is faster). Errors are "
+           "/ beamsl time (above 1: beamsl is faster); (4) is the median "
+           "ratio of beamsl and C runs taken in turn, whole render against whole render "
+           "(below 1: hand C is faster). Hits: (pixel, beam) pairs with a sample (counted by "
+           "the hand C peer, the same estimate); lane efficiency: hits / evaluated lanes "
+           "(beamsl's from its stats or, where it reports none, the host model of its kernel: "
+           "16-pixel blocks of its tile lists that pass the wedge test); bin share: beamsl's "
+           "binning / its total; peak MB: the child process's VmHWM after beamsl's renders "
+           "(Python and PoCL included). Errors are "
            "relative L2 on the pixel subsample (stride " + ", ".join(
                sorted({f"{c.width}: {scenes.stride_for(c.width)}" for c in plan.configs}))
            + "). '-': not run (NumPy beyond its budget; peers that cannot render the scene).",
            ""]
     out += results_table(rows)
     out += ["", "Targets:"] + target_lines(rows)
+    if edit or startup:
+        out += ["", "Interactive edit and start-up:", ""]
+        body = []
+        if edit:
+            body.append([f"edit loop: an interactive parameter edit re-renders "
+                         f"{edit['size']} (warm, median of {edit['repeats']})",
+                         f"{edit['wall_s'] * 1e3:.0f} ms wall ({edit['total_s'] * 1e3:.0f} ms "
+                         f"render total, best {edit['min_wall_s'] * 1e3:.0f} ms)",
+                         "< 50 ms"])
+        second = [x for x in startup if "second" in x["process"]]
+        if second:
+            body.append([f"start-up: a warm second process to its first image "
+                         f"({'x'.join(map(str, plan.startup_size[:2]))}, "
+                         f"{plan.startup_size[2]} beams)",
+                         f"{second[0]['wall_s']:.2f} s wall", "< 1 s"])
+        out += table(["what", "measured", "target"], body)
+    if accuracy:
+        out += ["", f"Filtered-reference error with the automatic radius (spot in fog, "
+                f"{accuracy[0]['size']}, {accuracy[0]['filter']} filter, against "
+                f"benchmarks/accuracy.py's float64 quadrature filtered the same way):", ""]
+        out += table(["beams", "automatic radius (median)", "rel L2", "s (beams + render)"],
+                     [[_count(a["count"]), f"{a['radius']:.4g}", f"{a['error']:.3%}",
+                       f"{a['seconds']:.2f}"] for a in accuracy])
     if ablations:
         out += ["", f"What each render pass buys (spot scene, {ablations[0]['size']}; "
                 "ratio: kernel time / the same shader's with all passes):", ""]
@@ -698,11 +861,11 @@ def plot(rows: list[Row], curves: dict[str, list[tuple[int, float, float]]],
             if npy:
                 ax.plot([r.numpy_s for r in npy], [r.numpy_error for r in npy], "^:",
                         color=col, alpha=0.6, label=f"(2) NumPy {tag}")
-            hc = [r for r in main if r.handc_kernel_s]
+            hc = [r for r in main if r.handc_s]
             if hc:
-                ax.plot([r.handc_kernel_s + r.beamsl.bin for r in hc],
+                ax.plot([r.handc_s for r in hc],
                         [r.handc_error for r in hc], "D-.", color=col, alpha=0.6,
-                        label=f"(4) hand C + beamsl bins {tag}")
+                        label=f"(4) hand C {tag}")
             if name == "spot" and tag in curves:
                 pts = sorted(curves[tag])
                 ax.plot([p[2] for p in pts], [p[1] for p in pts], "x", color=col, alpha=0.4)
@@ -730,8 +893,8 @@ def plot(rows: list[Row], curves: dict[str, list[tuple[int, float, float]]],
                 label=f"beamsl kernel only {tag}")
         ax.plot(n, [r.unopt_s for r in rs], "s--", color=col, alpha=0.6,
                 label=f"(1) unoptimised {tag}")
-        ax.plot(n, [r.handc_kernel_s for r in rs], "D-.", color=col, alpha=0.6,
-                label=f"(4) hand C kernel {tag}")
+        ax.plot(n, [r.handc_s for r in rs], "D-.", color=col, alpha=0.6,
+                label=f"(4) hand C {tag}")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("beams")
@@ -781,7 +944,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.child_config:
         child = Bench(plan, lambda s: None)
         row = child.run_config(Config(**json.loads(args.child_config)))
-        print(json.dumps(dict(row=row_to_dict(row), cold=child.cold, binaries=child.binaries)))
+        march = {f"{w}x{h}": [[st, e, t] for st, (e, t) in cache.items()]
+                 for (w, h), cache in child.march_cache.items()}
+        print(json.dumps(dict(row=row_to_dict(row), cold=child.cold, binaries=child.binaries,
+                              march=march)))
         return 0
 
     temp = None
@@ -799,7 +965,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for cfg in configs:
         t0 = time.perf_counter()
         try:
-            if cfg.scene == "dense":
+            if plan.isolate or cfg.scene == "dense":
                 row = run_child_config(cfg, plan, bench)
             else:
                 row = bench.run_config(cfg)
@@ -813,10 +979,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"[{time.perf_counter() - t0:.1f} s]")
     startup = warm_startup(plan.startup_size)
     ablations = ablation(plan.ablation_size) if not args.only else []
+    edit = edit_loop(plan.edit_size, plan.edit_repeats) if not args.only else None
+    accuracy: list[dict[str, Any]] = []
+    if not args.only:
+        size, samples, counts = plan.accuracy
+        try:
+            accuracy = auto_radius_accuracy(size, samples, counts)
+        except (ImportError, AttributeError, TypeError, beamsl.BeamslError) as exc:
+            failed.append(f"automatic-radius accuracy: {type(exc).__name__}: {exc}"[:200])
     for (w, h), cache in bench.march_cache.items():
         bench.march_curves[f"{w}x{h}"] = [(s, e, t) for s, (e, t) in cache.items() if s >= 8]
     vectors = vector_report(bench.binaries)
-    lines = report(plan, rows, bench.cold, startup, vectors, machine_line(), ablations)
+    lines = report(plan, rows, bench.cold, startup, vectors, machine_line(), ablations, edit,
+                   accuracy)
     if failed:
         lines += ["", "Failed configurations:", ""] + [f"- {f}" for f in failed]
     lines += ["", f"Whole run: {time.perf_counter() - started:.0f} s."]
@@ -828,7 +1003,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.json.write_text(json.dumps(dict(
             plan=plan.name, rows=[row_to_dict(r) for r in rows], cold=bench.cold,
             startup=startup, vectors=vectors, march=bench.march_curves,
-            ablation=ablations), indent=1))
+            ablation=ablations, edit=edit, accuracy=accuracy), indent=1))
     if args.plot:
         plot(rows, bench.march_curves, args.plot)
     if temp is not None:

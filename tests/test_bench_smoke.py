@@ -49,7 +49,14 @@ def test_smoke_run_reports_every_row_and_peer(tmp_path: Path) -> None:
         if scene in ("spot", "curved"):
             assert 0.0 < r["error"] < 0.5
         if scene in ("spot", "dense"):
-            assert _finite_positive(r["handc_kernel_s"]) and _finite_positive(r["handc_ratio"])
+            assert _finite_positive(r["handc_s"]) and _finite_positive(r["handc_ratio"])
+            assert 0 < r["handc_bin_s"] < r["handc_s"]
+            # the C peer renders beamsl's image, clipped chords included
+            assert r["handc_rel_l2"] < 1e-3
+            assert 0 < r["hits"] <= r["handc_lanes"]
+            assert r["beamsl_lanes_source"] in ("stats", "host model")
+            assert 0 < r["hits"] <= r["beamsl_lanes"]
+            assert r["max_rss_mb"] > 0
         if scene == "spot":
             # NumPy, hand C and beamsl are three implementations of the same estimate
             assert r["numpy_error"] == pytest.approx(r["error"], rel=1e-3)
@@ -74,8 +81,13 @@ def test_smoke_run_reports_every_row_and_peer(tmp_path: Path) -> None:
                for a in ablation.values())
     assert ablation[("physical", "all passes")]["kernel_ratio"] == 1.0
     assert "What each render pass buys" in out_md.read_text()
+    edit = data["edit"]
+    assert _finite_positive(edit["wall_s"]) and edit["repeats"] == plan.edit_repeats
+    (acc,) = data["accuracy"]
+    assert acc["count"] == plan.accuracy[2][0] and 0.0 < acc["error"] < 0.5
     text = out_md.read_text()
     assert text.count("\n| spot |") == 2 and "\n| curved |" in text and "\n| dense |" in text
     assert "Targets:" in text and "Warm start-up" in text
+    assert "edit loop" in text and "automatic radius" in text
     if out_png is not None:
         assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

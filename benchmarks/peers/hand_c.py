@@ -1,4 +1,6 @@
-"""Build and call the hand-written OpenMP C peer (beams_omp.c) through ctypes.
+"""Build and call the hand-written OpenMP C peer (beams_omp.c) through ctypes: the whole
+render (camera rays, binning by exact capsule bounds narrowed row by row, 8-lane AVX2
+evaluation), timed inside the library.
 
 The library is compiled once per source/flags/compiler into a cache folder
 (``$BEAMSL_PEER_CACHE``, else ``<tmp>/beamsl-peers``).  ``-fno-math-errno`` is added to
@@ -14,24 +16,16 @@ import platform
 import shutil
 import subprocess
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from beamsl.renderer.binning import beam_wedges
-
-from . import Medium, PeerResult, as_beam_arrays, as_camera_rays
+from . import Medium, as_beam_arrays
 
 SOURCE = Path(__file__).with_name("beams_omp.c")
-# 512-bit vectors where the CPU has them (gcc's -march=native stops at 256 by default):
-# 1.4x on the pixel loop on AVX-512 Xeons.
-_WIDE = ("-mprefer-vector-width=512",) if platform.machine() in ("x86_64", "AMD64") else ()
-FLAGS = ("-O3", "-march=native", *_WIDE, "-fopenmp", "-fno-math-errno", "-shared", "-fPIC")
-MAX_TILE = 64
-BLOCK = 4  # beams_omp.c's pixel blocks
-
-_lib: ctypes.CDLL | None = None
+FLAGS = ("-O3", "-march=native", "-fopenmp", "-fno-math-errno", "-shared", "-fPIC")
 
 
 def compiler() -> str:
@@ -90,69 +84,92 @@ def vectorization_report() -> list[str]:
     return [line for line in proc.stderr.splitlines() if "vectorized" in line]
 
 
+_lib: ctypes.CDLL | None = None
+
+
 def _library() -> ctypes.CDLL:
     global _lib
     if _lib is None:
         lib = ctypes.CDLL(str(library_path()))
         f32 = np.ctypeslib.ndpointer(np.float32, flags="C_CONTIGUOUS")
+        f64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+        i64 = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
+        i32 = np.ctypeslib.ndpointer(np.int32, flags="C_CONTIGUOUS")
         lib.beams_render.restype = ctypes.c_int
-        lib.beams_render.argtypes = [
-            ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
-            f32, f32, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
-            f32, ctypes.c_int, ctypes.c_int, f32, ctypes.POINTER(ctypes.c_double)]
+        lib.beams_render.argtypes = [ctypes.c_int, ctypes.c_int, f64, f32, f32, ctypes.c_int64,
+                                     f32, ctypes.c_int, ctypes.c_int, ctypes.c_int, f32, f64,
+                                     i64]
+        lib.wedge_blocks.restype = ctypes.c_int64
+        lib.wedge_blocks.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                     ctypes.c_int, f64, i64, i32, f32, ctypes.c_int]
         _lib = lib
     return _lib
 
 
-def render_hand_c(beams: Any, camera: Any, medium: Medium, tile_size: int = 16,
-                  tile_offsets: np.ndarray | None = None,
-                  tile_items: np.ndarray | None = None, threads: int = 0) -> PeerResult:
-    """Equation 3 image (H,W,3) float32 from the C peer, and its kernel time in seconds.
+@dataclass
+class HandCResult:
+    """The C peer's image (H, W, 3) float32 and what its render did.  Times are seconds
+    measured inside the library: ``seconds`` is the whole render (rays and per-beam set-up,
+    binning, evaluation); lanes count 8-wide vector evaluations times 8 (plus one per lane
+    of the scalar build), hits the (pixel, beam) pairs with a sample."""
 
-    Tiles are ``tile_size`` square, row-major; ``tile_offsets`` (n_tiles+1) and
-    ``tile_items`` (beam indices) are their CSR beam lists, or None for all beams in
-    every tile.  ``threads`` 0 lets OpenMP choose.
-    """
+    image: np.ndarray
+    seconds: float
+    setup_s: float
+    bin_s: float
+    eval_s: float
+    pairs: int
+    lanes: int
+    hits: int
+    exact_lanes: int
+    culled: int
+
+
+def _camera_array(camera: Any) -> np.ndarray:
+    if getattr(camera, "depth", None) is not None or getattr(camera, "window", None) is not None:
+        raise ValueError("the C peer renders whole frames with rays to infinity (no depth "
+                         "image, no crop)")
+    f, r, t = camera.basis()
+    return np.array([*f, *r, *t, camera.tan_half_fov, camera.aspect], np.float64)
+
+
+def render_hand_c(beams: Any, camera: Any, medium: Medium, threads: int = 0) -> HandCResult:
+    """Equation 3 through the physical shader (beamsl's estimate, clipped chords included)
+    for straight ``beams`` seen by a beamsl ``camera``, in a medium filling space.
+    ``threads`` 0 lets OpenMP choose."""
     b = as_beam_arrays(beams)
-    cam = as_camera_rays(camera)
-    height, width = cam.shape
-    if not BLOCK <= tile_size <= MAX_TILE or tile_size % BLOCK:
-        raise ValueError(f"tile_size must be a multiple of {BLOCK} in {BLOCK}..{MAX_TILE}, "
-                         f"got {tile_size}")
-    n_tiles = -(-width // tile_size) * -(-height // tile_size)
-    rays = np.empty((4, height * width), np.float32)
-    rays[:3] = cam.directions.reshape(-1, 3).T
-    rays[3] = cam.tmax.reshape(-1)
-    packed = np.empty((15, b.count), np.float32)
-    rel = b.start - cam.position[None, :]  # camera-relative in float64 first
-    packed[0:3] = rel.T
-    packed[3:6] = b.direction.T
-    packed[6] = b.length
-    packed[7] = b.radius
-    packed[8:11] = np.asarray(b.power, float).T
-    normal, bound = beam_wedges(rel, b.direction, b.length, b.radius)
-    packed[11:14] = normal.T
-    packed[14] = bound
+    cam = _camera_array(camera)
+    packed = np.empty((b.count, 8), np.float32)
+    packed[:, 0:3] = b.start - np.asarray(camera.position, float)[None, :]  # float64 first
+    packed[:, 3:6] = b.direction
+    packed[:, 6] = b.length
+    packed[:, 7] = b.radius
+    power = np.ascontiguousarray(b.power, np.float32)
     med = np.concatenate([np.asarray(medium.sigma_s, float), medium.sigma_t,
                           [medium.g]]).astype(np.float32)
-    offsets_ptr = items_ptr = None
-    if (tile_offsets is None) != (tile_items is None):
-        raise ValueError("give both tile_offsets and tile_items, or neither")
-    if tile_offsets is not None:
-        offsets = np.ascontiguousarray(tile_offsets, np.int64)
-        items = np.ascontiguousarray(tile_items, np.int32)
-        if offsets.shape != (n_tiles + 1,):
-            raise ValueError(f"tile_offsets needs {n_tiles + 1} entries, got {offsets.shape}")
-        if offsets[0] != 0 or offsets[-1] != items.shape[0] or np.any(np.diff(offsets) < 0):
-            raise ValueError("tile_offsets must rise from 0 to len(tile_items)")
-        if items.size and (items.min() < 0 or items.max() >= b.count):
-            raise ValueError(f"tile_items must index the {b.count} beams")
-        offsets_ptr, items_ptr = offsets.ctypes.data, items.ctypes.data
-    out = np.zeros((height, width, 3), np.float32)
-    seconds = ctypes.c_double(0.0)
-    rc = _library().beams_render(width, height, tile_size, threads, rays, packed, b.count,
-                                 offsets_ptr, items_ptr, med, medium.phase_code,
-                                 medium.kernel_code, out, ctypes.byref(seconds))
+    out = np.empty((camera.height, camera.width, 3), np.float32)
+    times = np.zeros(4, np.float64)
+    counts = np.zeros(5, np.int64)
+    rc = _library().beams_render(camera.width, camera.height, cam, packed, power, b.count, med,
+                                 medium.phase_code, medium.kernel_code, threads, out, times,
+                                 counts)
     if rc != 0:
-        raise RuntimeError(f"beams_render failed with code {rc}")
-    return PeerResult(out, seconds.value)
+        raise RuntimeError(f"beams_render failed with code {rc} (out of memory)")
+    return HandCResult(out, float(times[3]), float(times[0]), float(times[1]), float(times[2]),
+                       *(int(c) for c in counts))
+
+
+def wedge_lanes(camera: Any, tile: int, block: tuple[int, int], tile_offsets: np.ndarray,
+                tile_items: np.ndarray, wedges: np.ndarray, threads: int = 0) -> int:
+    """Lanes a kernel shading ``block`` (w, h) pixel blocks evaluates over these tile lists
+    when it skips the blocks that fail the wedge test (``wedges`` (M, 4): normal, bound):
+    the host-side model of beamsl's work."""
+    bw, bh = block
+    if tile % bw or tile % bh:
+        raise ValueError(f"tile {tile} is not whole {bw}x{bh} blocks")
+    offsets = np.ascontiguousarray(tile_offsets, np.int64)
+    items = np.ascontiguousarray(tile_items, np.int32)
+    blocks = _library().wedge_blocks(camera.width, camera.height, tile, bw, bh,
+                                     _camera_array(camera), offsets, items,
+                                     np.ascontiguousarray(wedges, np.float32), threads)
+    return int(blocks) * bw * bh
