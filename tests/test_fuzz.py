@@ -36,6 +36,7 @@ REGRESSIONS: dict[CaseId, str | None] = {
     CaseId("scene", 1, 12109): None,   # "beams": "/" (a folder)
     CaseId("scene", 1, 17825): None,   # texture '/proc/self/mem' named as /proc/<pid>/mem
     CaseId("scene+generators", 1, 1747): None,  # no live particle: reshape of an empty array
+    CaseId("scene+shot", 1, 1723): None,  # surfaces.photons.k = 1000.0 refused, naming no file
 }
 
 

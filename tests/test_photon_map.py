@@ -128,8 +128,12 @@ def test_scene_key_adds_the_indirect_term(tmp_path: Path) -> None:
         load_scene(path)
     data["surfaces"] = {"photons": {"k": 0}}
     path.write_text(json.dumps(data))
-    with pytest.raises(BeamslError, match=r"surfaces.photons.k"):
+    with pytest.raises(BeamslError, match=r"surfaces.photons.k") as err:
         load_scene(path)
+    assert err.value.where == str(path)
+    data["surfaces"] = {"photons": {"k": 16.0, "min_depth": 1.0}}  # JSON's integers
+    path.write_text(json.dumps(data))
+    assert load_scene(path).photon_map.k == 16
 
 
 def test_shot_example(tmp_path: Path) -> None:

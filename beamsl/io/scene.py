@@ -56,6 +56,7 @@ _KEYS: dict[str, Collection[str]] = {
               **SHADER_GENERATOR["properties"]},
     "lights": {k for b in LIGHT["allOf"] for k in b["then"]["properties"]},
     "occluders": {k for b in OCCLUDER["allOf"] for k in b["then"]["properties"]},
+    "surfaces.photons": _PROPS["surfaces"]["properties"]["photons"]["properties"],
 }
 
 
@@ -594,8 +595,10 @@ def scene_from_dict(data: Mapping[str, Any], base: str | Path, where: str = "<sc
         if not world.surface_photons:
             raise BeamslError("surfaces.photons: surface photons come from the 'lights' beam "
                               "generator with occluders, and this scene has none", where)
-        with _at("surfaces.photons", where):
-            photon_map = PhotonMap(**surf["photons"])
+        spec = {k: int(v) if k in ("k", "min_depth") else v
+                for k, v in surf["photons"].items()}  # the schema's integers may be 64.0
+        with _at("surfaces.photons", where, components=("surfaces.photons",)):
+            photon_map = PhotonMap(**spec)
     return Scene(shader, beams, camera, medium, params, textures, options, output, where,
                  access=access, base_dir=str(base), occluders=world.occluders,
                  lights=world.lights, surface_samples=int(surf.get("samples", 16)),
