@@ -168,10 +168,37 @@ BSL_FORCE_INLINE vfloat bsl_tube_chord_moments(vfloat x0, vfloat x1, vfloat dx, 
     return mean;
 }
 
-BSL_FORCE_INLINE BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b,
-                                     int kernel_model)
+/* A segment from its record's fields, computed once per beam on the host (float64, then
+ * float32): m = cross(w, d), |m|, d.w, 1/r. */
+BSL_FORCE_INLINE BslBeam bsl_beam_record(float dx, float dy, float dz, float len, float radius,
+                                         float inv_r, float mx, float my, float mz, float mlen,
+                                         float dw)
 {
-    BslSample s;
+    BslBeam b;
+    b.wx = 0.0f; b.wy = 0.0f; b.wz = 0.0f;
+    b.dx = dx; b.dy = dy; b.dz = dz;
+    b.len = len; b.radius = radius;
+    b.mx = mx; b.my = my; b.mz = mz;
+    b.mlen = mlen;
+    b.dw = dw;
+    b.inv_r = inv_r;
+    int inside = (-dw >= 0.0f) && (-dw <= len) && (len > 0.0f);
+    b.perp0 = inside ? -BSL_T_BIG : BSL_T_BIG;
+    b.perp1 = inside ? BSL_T_BIG : -BSL_T_BIG;
+    return b;
+}
+
+/* The ray's pass by the infinite tube, shared by the exact and the fast sample so that an
+ * unclipped pair gets the same bits from both: closest approach t*, distance u, the
+ * interval [k0, k1] inside the tube.  No divide: 1/sin and a/r from BSL_VRSQRT_NR. */
+typedef struct {
+    vfloat cos_ad, ex, ey, ez, sin_t, inv_s, tstar, u, an, k0, k1;
+    vint has_k, in_tube;
+} BslTube;
+
+BSL_FORCE_INLINE BslTube bsl_beam_tube(vfloat ax, vfloat ay, vfloat az, BslBeam b)
+{
+    BslTube t;
     vfloat cos_ad = ax * b.dx + ay * b.dy + az * b.dz;
     /* cross(a, d) == cross(a - sgn d, d); a - sgn d is small and exact for (anti)parallel
      * pairs, so sin_t keeps its relative precision there. */
@@ -183,7 +210,7 @@ BSL_FORCE_INLINE BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vflo
     vfloat sin2 = cx * cx + cy * cy + cz * cz;
     vint has_k = sin2 > BSL_SIN_EPS2;
     /* the floor keeps sin_t = sin2 * inv_s finite and exact down to sin_t ~ 3e-19 */
-    vfloat inv_s = BSL_VRSQRT(fmax(sin2, VF(BSL_SIN2_FLOOR)));
+    vfloat inv_s = BSL_VRSQRT_NR(fmax(sin2, VF(BSL_SIN2_FLOOR)));
     vfloat sin_t = sin2 * inv_s;
     vfloat tstar = select(VF(0.0f), (b.mx * cx + b.my * cy + b.mz * cz) * (inv_s * inv_s),
                           has_k);
@@ -192,11 +219,53 @@ BSL_FORCE_INLINE BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vflo
     vfloat u = select(VF(b.mlen), fabs(ex * b.mx + ey * b.my + ez * b.mz) * inv_s, has_k);
     vfloat q = u * b.inv_r;
     vfloat an2 = (1.0f - q) * (1.0f + q);
-    vint in_tube = an2 > 0.0f;
-    vfloat an = BSL_VSQRT(fmax(an2, VF(0.0f)));       /* a / r, a = sqrt(r^2 - u^2) */
+    t.in_tube = an2 > 0.0f;
+    /* a / r, a = sqrt(r^2 - u^2) */
+    vfloat an = fmax(an2, VF(0.0f)) * BSL_VRSQRT_NR(fmax(an2, VF(BSL_SIN2_FLOOR)));
     vfloat h = (b.radius * an) * inv_s;
-    vfloat k0 = select(VF(-BSL_T_BIG), tstar - h, has_k);
-    vfloat k1 = select(VF(BSL_T_BIG), tstar + h, has_k);
+    t.k0 = select(VF(-BSL_T_BIG), tstar - h, has_k);
+    t.k1 = select(VF(BSL_T_BIG), tstar + h, has_k);
+    t.cos_ad = cos_ad; t.ex = ex; t.ey = ey; t.ez = ez;
+    t.sin_t = sin_t; t.inv_s = inv_s; t.tstar = tstar; t.u = u; t.an = an;
+    t.has_k = has_k;
+    return t;
+}
+
+/* The sample where binning proved (binning._unclipped) that no lane's chord is clipped by
+ * the end planes or the eye: Equation 3 as it stands, the exact sample's values for every
+ * lane it reports a hit in.  *deep: some lane's chord ends beyond its ray's tmax, which
+ * only the exact sample clips (the caller takes it instead). */
+BSL_FORCE_INLINE BslSample bsl_beam_sample_fast(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
+                                                BslBeam b, int *deep)
+{
+    BslSample s;
+    const BslTube t = bsl_beam_tube(ax, ay, az, b);
+    vint valid = (t.k1 > t.k0) & (t.k1 < BSL_T_BIG) & t.in_tube;
+    *deep = BSL_ANY(valid & (t.k1 > tmax));
+    vfloat tc = t.tstar;
+    s.inv_sin_theta = t.inv_s;
+    s.chord = VF(0.0f);
+    s.px = tc * ax;
+    s.py = tc * ay;
+    s.pz = tc * az;
+    s.u = t.u;
+    s.v = clamp(tc * t.cos_ad - b.dw, 0.0f, b.len);
+    s.z = tc;
+    s.cos_theta = -t.cos_ad;
+    s.sin_theta = t.sin_t;
+    s.theta = atan2(t.sin_t, -t.cos_ad);
+    s.hit = valid;
+    return s;
+}
+
+BSL_FORCE_INLINE BslSample bsl_beam_sample_prepared_k(vfloat ax, vfloat ay, vfloat az, vfloat tmax, BslBeam b,
+                                     int kernel_model)
+{
+    BslSample s;
+    const BslTube tube = bsl_beam_tube(ax, ay, az, b);
+    const vfloat cos_ad = tube.cos_ad, sin_t = tube.sin_t, inv_s = tube.inv_s;
+    const vfloat tstar = tube.tstar, u = tube.u, an = tube.an, k0 = tube.k0, k1 = tube.k1;
+    const vint has_k = tube.has_k, in_tube = tube.in_tube;
 
     vint has_a = fabs(cos_ad) > BSL_COS_EPS;
     vfloat inv_c = 1.0f / select(VF(1.0f), cos_ad, has_a);

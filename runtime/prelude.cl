@@ -175,11 +175,32 @@ inline __attribute__((always_inline)) vfloat bsl_vsqrt_halves(vfloat x)
 #define BSL_VSQRT(x) sqrt(x)
 #endif
 #define BSL_VRSQRT(x) (1.0f / BSL_VSQRT(x))
+/* The beam loop's 1/sqrt without a divide: x86's estimate (12 bits) and one Newton step,
+ * within 2 ulp; elsewhere the divide. */
+#if defined(__AVX__) && __has_builtin(__builtin_ia32_rsqrtps256) && (BSL_LANES == 8 || BSL_LANES == 16)
+inline __attribute__((always_inline)) float8 bsl_rsqrt_nr8(float8 x)
+{
+    float8 e = __builtin_ia32_rsqrtps256(x);
+    return e * (1.5f - (0.5f * x) * (e * e));
+}
+#if BSL_LANES == 8
+#define BSL_VRSQRT_NR(x) bsl_rsqrt_nr8(x)
+#else
+inline __attribute__((always_inline)) vfloat bsl_rsqrt_nr16(vfloat x)
+{
+    return (vfloat)(bsl_rsqrt_nr8(x.lo), bsl_rsqrt_nr8(x.hi));
+}
+#define BSL_VRSQRT_NR(x) bsl_rsqrt_nr16(x)
+#endif
+#else
+#define BSL_VRSQRT_NR(x) BSL_VRSQRT(x)
+#endif
 #define BSL_FORCE_INLINE inline __attribute__((always_inline))
 #define BSL_POLY_EXP 1
 #else
 #define BSL_VSQRT(x) sqrt(x)
 #define BSL_VRSQRT(x) rsqrt(x)
+#define BSL_VRSQRT_NR(x) rsqrt(x)
 #define BSL_SSQRT(x) sqrt(x)
 #define BSL_FORCE_INLINE inline
 #endif

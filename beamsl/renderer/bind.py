@@ -63,6 +63,9 @@ class RenderOptions:
     filter: str = "point"
     filter_stddev: float = 0.5
     samples: int | None = None
+    # pairs binning proves unclipped take the kernel's closed-form Equation 3 sample
+    # (docs/kernel.md); off: every pair takes the exact clipped-chord sample
+    fast_path: bool = False  # docs/kernel.md: its binning test costs what it saves
 
     def __post_init__(self) -> None:
         check_filter(self.filter, self.filter_stddev, self.samples)
@@ -78,7 +81,7 @@ class RenderOptions:
         if self.tile % self.lanes:
             raise BeamslError(f"'tile' must be a multiple of 'lanes' ({self.lanes}), "
                               f"got {self.tile}")
-        for flag in ("binning", "specialise"):
+        for flag in ("binning", "specialise", "fast_path"):
             if not isinstance(getattr(self, flag), (bool, np.bool_)):
                 raise BeamslError(f"'{flag}' must be true or false, got "
                                   f"{getattr(self, flag)!r}")

@@ -57,6 +57,10 @@ class Bins:
     width: int
     height: int
     stats: dict[str, int] = field(default_factory=dict)
+    # per item (with ``fast``): True where no pixel-centre ray of the tile can have its
+    # chord clipped by the segment's end planes, the eye or a near-parallel view
+    # (``_unclipped``), so the kernel may take Equation 3 as it stands
+    tile_fast: np.ndarray | None = None
 
     @property
     def ntiles(self) -> int:
@@ -141,14 +145,48 @@ class _Footprints:
     m: np.ndarray
     ratio: np.ndarray
     dmin: np.ndarray
+    p0: np.ndarray
+    d: np.ndarray
+    length: np.ndarray
+    rp: np.ndarray
     behind: int
     frustum: int
     depth: int
     everywhere: int
+    fast: _FastSetUp | None = None
+
+
+@dataclass
+class _FastSetUp:
+    """Per segment, what ``_unclipped`` needs besides the tile: whether it can be fast at
+    all, sin and cos of rho, d.p0, |p0|^2 and the axial margin per unit of (1 + cot)."""
+
+    ok: np.ndarray
+    sin_r: np.ndarray
+    cos_r: np.ndarray
+    wd: np.ndarray
+    w2: np.ndarray
+    reach: np.ndarray
+    p0: list[np.ndarray]   # components, contiguous (per-pair gathers are 1D)
+    d: list[np.ndarray]
+
+
+def _fast_set_up(p0: np.ndarray, p1: np.ndarray, d: np.ndarray, length: np.ndarray,
+                 rp: np.ndarray) -> _FastSetUp:
+    mlen = np.linalg.norm(np.cross(p0, d), axis=1)
+    far = np.maximum(np.linalg.norm(p0, axis=1), np.linalg.norm(p1, axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = rp / mlen
+        ok = (length > 0) & (q < 0.05) & (np.minimum(p0[:, 2], p1[:, 2]) > 2 * rp + 1e-5 * far)
+    sin_r = np.where(ok, q * (1 + 1e-9), 0.0)
+    return _FastSetUp(ok, sin_r, np.sqrt(1 - sin_r * sin_r), np.einsum("ij,ij->i", p0, d),
+                      np.einsum("ij,ij->i", p0, p0), rp * (1 + 1e-3) + _FAST_REL * far,
+                      [np.ascontiguousarray(p0[:, i]) for i in range(3)],
+                      [np.ascontiguousarray(d[:, i]) for i in range(3)])
 
 
 def _footprints(p0: np.ndarray, p1: np.ndarray, radius: np.ndarray, cam: Camera, tile: int,
-                far: float) -> _Footprints:
+                far: float, fast: bool = False) -> _Footprints:
     """Per-segment tile boxes and refinement data; p0, p1 camera-space (X right, Y up, Z fwd)."""
     rp = radius * (1 + _REL_PAD) + _POS_PAD * np.maximum(np.linalg.norm(p0, axis=1),
                                                          np.linalg.norm(p1, axis=1))
@@ -185,8 +223,12 @@ def _footprints(p0: np.ndarray, p1: np.ndarray, radius: np.ndarray, cam: Camera,
     refine = (live & ~everywhere & (m_len > 1e-9 * scale) & (ratio < 1.0)
               & (c1 > c0) & (r1 > r0))
     m = m / np.where(m_len > 0, m_len, 1.0)[:, None]
-    return _Footprints(c0, c1, r0, r1, live, refine, m, ratio, dmin, int(behind.sum()),
-                       int(outside.sum()), int(too_far.sum()), int((everywhere & live).sum()))
+    length = np.sqrt(e2)
+    d = e / np.where(length > 0, length, 1.0)[:, None]
+    return _Footprints(c0, c1, r0, r1, live, refine, m, ratio, dmin, p0, d, length, rp,
+                       int(behind.sum()),
+                       int(outside.sum()), int(too_far.sum()), int((everywhere & live).sum()),
+                       _fast_set_up(p0, p1, d, length, rp) if fast else None)
 
 
 def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.ndarray,
@@ -243,9 +285,13 @@ class _Grid:
     ty_b: np.ndarray
     tile_far: np.ndarray | None
     far: float
+    # per tile, with ``fast``: a cone around its pixel-centre rays (axis, cos and sin of
+    # its half angle)
+    cone: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
-def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None) -> _Grid:
+def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None,
+          fast: bool = False) -> _Grid:
     w, h = camera.width, camera.height
     tiles_x, tiles_y = -(-w // tile), -(-h // tile)
     tile_far = None
@@ -271,11 +317,83 @@ def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None) -> _Grid:
     last = np.minimum(first + tile, oy + h) - 1
     ty_a = (1 - 2 * (first + 0.5) / fh) * camera.tan_half_fov + pad_y
     ty_b = (1 - 2 * (last + 0.5) / fh) * camera.tan_half_fov - pad_y
-    return _Grid(tile, tiles_x, tiles_y, tx_a, tx_b, ty_a, ty_b, tile_far, far)
+    cone = _tile_cones(tx_a, tx_b, ty_a, ty_b) if fast else None
+    return _Grid(tile, tiles_x, tiles_y, tx_a, tx_b, ty_a, ty_b, tile_far, far, cone)
+
+
+def _tile_cones(tx_a: np.ndarray, tx_b: np.ndarray, ty_a: np.ndarray, ty_b: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per tile (row-major), a cone holding its (padded) corner rays and so, being convex,
+    every pixel-centre ray of the tile: unit axis (camera space), cos and sin of its half
+    angle."""
+    xa, ya = (g.ravel() for g in np.meshgrid(tx_a, ty_a))
+    xb, yb = (g.ravel() for g in np.meshgrid(tx_b, ty_b))
+    axis = np.stack([0.5 * (xa + xb), 0.5 * (ya + yb), np.ones_like(xa)], axis=1)
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    cos_a = np.ones(len(axis))
+    for x in (xa, xb):
+        for y in (ya, yb):
+            corner = np.stack([x, y, np.ones_like(x)], axis=1)
+            cos = np.einsum("ij,ij->i", corner, axis) / np.linalg.norm(corner, axis=1)
+            cos_a = np.minimum(cos_a, cos)
+    cos_a = np.clip(cos_a * (1 - 1e-12), -1.0, 1.0)
+    return axis, cos_a, np.sqrt(1 - cos_a * cos_a)
+
+
+_FAST_MIN_SIN = 0.02   # the fast path's smallest sine between a tile's rays and an axis
+_FAST_REL = 2e-5       # its float32 margin along the axis, per unit of distance from the eye
+
+
+def _unclipped(fp: _Footprints, sid: np.ndarray, tile_id: np.ndarray,
+               cone: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """Per (tile, segment) pair: True where no pixel-centre ray of the tile meets the
+    segment's infinite tube (radius rp) outside the open slab between its end planes or
+    behind the eye, with margins for the kernel's float32 rounding, so that the kernel's
+    clipped chord equals the tube's (chord = 0, docs/geometry.md).
+
+    A ray a of the tile's cone (axis c, half angle alpha) that meets the tube passes within
+    rp of the axis point P(s*) nearest to it, so P(s*) lies in the cone of half angle
+    beta = alpha + rho, rho = asin(rp / |m|) (|m|: the axis line's distance from the eye);
+    the axis points in that cone are the interval where (P.c)^2 >= cos^2 beta |P|^2, a
+    quadratic in s.  The chord spans at most rp cot(psi) along the axis either side of
+    s*, psi the least angle between the cone's rays and the axis; it must stay inside
+    (0, L).  Chord points inside the slab are within rp of the segment, so a segment
+    whose ends are in front of the eye by more than 2 rp keeps the chord at t > 0."""
+    axis, cos_a, sin_a = cone
+    fs = fp.fast
+    assert fs is not None
+    ok = fs.ok[sid]
+    sid, tile_id = sid[ok], tile_id[ok]
+    c = [np.take(axis[:, i], tile_id) for i in range(3)]
+    sin_r, cos_r = fs.sin_r[sid], fs.cos_r[sid]
+    ca, sa = cos_a[tile_id], sin_a[tile_id]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cos_b = ca * cos_r - sa * sin_r
+        sin_b = sa * cos_r + ca * sin_r
+        dc = sum(np.take(fs.d[i], sid) * c[i] for i in range(3))
+        adc = np.abs(dc)
+        sin_g = np.sqrt(np.maximum(1 - dc * dc, 0.0))
+        sin_psi = sin_g * cos_b - adc * sin_b
+        cot = (adc * cos_b + sin_g * sin_b) / np.maximum(sin_psi, _FAST_MIN_SIN)
+        wc = sum(np.take(fs.p0[i], sid) * c[i] for i in range(3))
+        cb2 = cos_b * cos_b
+        neg_a = cb2 - dc * dc                     # > 0 where sin_psi > 0
+        b = wc * dc - cb2 * fs.wd[sid]
+        disc = b * b + neg_a * (wc * wc - cb2 * fs.w2[sid])
+        root = np.sqrt(np.maximum(disc, 0.0))
+        s_lo = (b - root) / neg_a
+        s_hi = (b + root) / neg_a
+        reach = fs.reach[sid] * (1 + cot)
+        keep = ((sin_psi > _FAST_MIN_SIN) & (disc > 0)
+                & (wc + 0.5 * (s_lo + s_hi) * dc > 0)   # the forward nappe
+                & (s_lo - reach > 0) & (s_hi + reach < fp.length[sid]))
+    ok[ok] = keep
+    return ok
 
 
 def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
-               ) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, int]]:
+               ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray],
+                          dict[str, int]]:
     """Tile ids and segment indices of the (tile, segment) pairs of segments
     [lo, lo + _CHUNK), in steps of about _MAX_ROWS (segment, tile row) pairs, and their
     culling counts."""
@@ -283,13 +401,14 @@ def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
     st = dict.fromkeys(_COUNTS, 0)
     tiles_out: list[np.ndarray] = []
     items_out: list[np.ndarray] = []
+    fast_out: list[np.ndarray] = []
     f, r, t = camera.basis()
     basis = np.stack([r, t, f], axis=1)
     shift = np.asarray(seg.camera_position, dtype=np.float64) - camera.position
     start = seg.start[lo:hi].astype(np.float64) + shift
     end = start + seg.direction[lo:hi].astype(np.float64) * seg.length[lo:hi, None]
     fp = _footprints(start @ basis, end @ basis, seg.radius[lo:hi].astype(np.float64),
-                     camera, grid.tile, grid.far)
+                     camera, grid.tile, grid.far, grid.cone is not None)
     st["culled_behind"] += fp.behind
     st["culled_frustum"] += fp.frustum
     st["culled_depth"] += fp.depth
@@ -303,7 +422,9 @@ def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
         tile_id, sid = _tile_pairs(fp, live[g0:g1], nrows[g0:g1], grid, st)
         tiles_out.append(tile_id)
         items_out.append((sid + lo).astype(np.int32))
-    return tiles_out, items_out, st
+        if grid.cone is not None:
+            fast_out.append(_unclipped(fp, sid, tile_id, grid.cone))
+    return tiles_out, items_out, fast_out, st
 
 
 def _tile_pairs(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, grid: _Grid,
@@ -326,16 +447,17 @@ def _tile_pairs(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, grid: _Grid
 
 
 def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
-                 depth_tmax: np.ndarray | None = None) -> Bins:
+                 depth_tmax: np.ndarray | None = None, fast: bool = False) -> Bins:
     """Bin ``seg`` (positions relative to ``seg.camera_position``) for ``camera``.
 
     ``depth_tmax``: optional (H, W) per-pixel ray ends (``camera.ray_tmax()``). Returns
     ``Bins`` whose ``stats`` count segments culled behind the eye, outside the frustum and
     beyond the depth, segments covering every tile, candidate and final (segment, tile) pairs.
+    ``fast``: also flag each pair whose chords cannot be clipped (``Bins.tile_fast``).
     """
     if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or tile < 1:
         raise BeamslError(f"'tile' must be a whole number >= 1, got {tile!r}", "binning")
-    grid = _grid(camera, int(tile), depth_tmax)
+    grid = _grid(camera, int(tile), depth_tmax, fast)
     chunks = range(0, len(seg), _CHUNK)
     workers = min(len(chunks), os.cpu_count() or 1, _MAX_THREADS)
     if workers > 1:  # NumPy releases the GIL in its array loops
@@ -345,7 +467,8 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
         done = [_bin_chunk(seg, lo, camera, grid) for lo in chunks]
     tiles_out = [t for d in done for t in d[0]]
     items_out = [i for d in done for i in d[1]]
-    stats = {"segments": len(seg), **{k: sum(d[2][k] for d in done) for k in _COUNTS}}
+    fast_out = [i for d in done for i in d[2]]
+    stats = {"segments": len(seg), **{k: sum(d[3][k] for d in done) for k in _COUNTS}}
     tile_ids = np.concatenate(tiles_out) if tiles_out else np.zeros(0, np.int64)
     items = np.concatenate(items_out) if items_out else np.zeros(0, np.int32)
     if len(items) > np.iinfo(np.int32).max:
@@ -357,5 +480,9 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     offsets = np.zeros(ntiles + 1, np.int64)
     np.cumsum(np.bincount(tile_ids, minlength=ntiles), out=offsets[1:])
     stats["pairs"] = int(len(items))
+    tile_fast = None
+    if fast:
+        tile_fast = (np.concatenate(fast_out) if fast_out else np.zeros(0, bool))[order]
+        stats["fast_pairs"] = int(tile_fast.sum())
     return Bins(offsets.astype(np.int32), items[order], grid.tiles_x, grid.tiles_y, grid.tile,
-                camera.width, camera.height, stats)
+                camera.width, camera.height, stats, tile_fast)

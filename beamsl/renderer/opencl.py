@@ -11,7 +11,7 @@ import numpy as np
 
 from ..base.diagnostics import BeamslError
 from ..base.paths import cache_subdir
-from ..compiler.opencl_kernel import BEAM_ROWS, KernelSource
+from ..compiler.opencl_kernel import BEAM_ROWS, FAST_BIT, KernelSource
 from . import pocl_cache
 from .beams import Beams
 from .bind import Binding, RenderOptions, RenderResult
@@ -123,10 +123,19 @@ def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
     buf = np.zeros((max(n, 1), ks.beam_stride), dtype=np.float32)
     if n:
         normal, sin_bound = beam_wedges(seg.start, seg.direction, seg.length, seg.radius)
+        # the segment's set-up, once per beam in float64 (runtime bsl_beam_record)
+        w = np.asarray(seg.start, dtype=np.float64)
+        d32 = np.asarray(seg.direction, dtype=np.float32)
+        d = d32.astype(np.float64)
+        m = np.cross(w, d)
+        r32 = np.asarray(seg.radius, dtype=np.float32)
+        with np.errstate(divide="ignore"):
+            inv_r = np.float32(1.0) / r32
         cols = {"nx": normal[:, 0], "ny": normal[:, 1], "nz": normal[:, 2], "nsin": sin_bound,
-                "sx": seg.start[:, 0], "sy": seg.start[:, 1], "sz": seg.start[:, 2],
-                "dx": seg.direction[:, 0], "dy": seg.direction[:, 1],
-                "dz": seg.direction[:, 2], "len": seg.length, "r": seg.radius,
+                "dx": d32[:, 0], "dy": d32[:, 1], "dz": d32[:, 2], "len": seg.length,
+                "mx": m[:, 0], "my": m[:, 1], "mz": m[:, 2],
+                "dw": np.einsum("ij,ij->i", d, w), "r": r32, "ir": inv_r,
+                "ml": np.linalg.norm(m, axis=1),
                 "pr": seg.power[:, 0], "pg": seg.power[:, 1], "pb": seg.power[:, 2],
                 "v0": seg.v0, "total": seg.total_length, "bx": seg.beam_start[:, 0],
                 "by": seg.beam_start[:, 1], "bz": seg.beam_start[:, 2]}
@@ -163,7 +172,8 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     tmax = camera.ray_tmax()
     has_depth = camera.depth is not None
     t_b = time.perf_counter()
-    offsets, items, pairs = _tile_lists(seg, camera, options, tmax if has_depth else None)
+    offsets, items, pairs, fast_pairs = _tile_lists(seg, camera, options,
+                                                    tmax if has_depth else None)
     t_bin = time.perf_counter() - t_b
     # the kernel works in frame pixels (a crop's rays are its frame's): it runs the crop's
     # tiles of the frame's tile grid, into buffers spanning the frame's rows down to the crop's
@@ -210,6 +220,7 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
                              "tiles": -(-W // options.tile) * -(-H // options.tile),
                              "build_s": t_build, "bin_s": t_bin,
                              "render_s": t_render, "total_s": time.perf_counter() - t0,
+                             "fast_pairs": fast_pairs,
                              "lanes": options.lanes, "culled": culled,
                              "cull_error_bound": cull_bound}
     if nan_buf is not None:
@@ -280,17 +291,25 @@ def _segments(binding: Binding, beams: Beams, camera: Camera) -> tuple[Any, int,
 
 
 def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
-                depth_tmax: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int]:
-    """Per-tile segment lists (CSR offsets and items, int32) and the pair count; with
-    binning off, empty lists (the kernel then pairs every segment with every tile)."""
+                depth_tmax: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Per-tile segment lists (CSR offsets and items, int32, FAST_BIT set on the pairs
+    binning proved unclipped, with ``options.fast_path``), the pair count and the fast
+    pairs' count; with binning off, empty lists (the kernel then pairs every segment with
+    every tile, on the exact path)."""
     T = options.tile
     ntiles = -(-camera.width // T) * -(-camera.height // T)
     if options.binning:
-        bins = bin_segments(seg, camera, tile=T, depth_tmax=depth_tmax)
+        bins = bin_segments(seg, camera, tile=T, depth_tmax=depth_tmax,
+                            fast=options.fast_path)
         offsets = np.asarray(bins.tile_offsets, dtype=np.int32)
-        return offsets, np.asarray(bins.tile_items, dtype=np.int32), int(offsets[-1])
+        items = np.asarray(bins.tile_items, dtype=np.int32)
+        fast = 0
+        if bins.tile_fast is not None:
+            items = items | np.where(bins.tile_fast, np.int32(-FAST_BIT), np.int32(0))
+            fast = int(bins.stats["fast_pairs"])
+        return offsets, items, int(offsets[-1]), fast
     return (np.zeros(ntiles + 1, dtype=np.int32), np.zeros(1, dtype=np.int32),
-            len(seg.radius) * ntiles)
+            len(seg.radius) * ntiles, 0)
 
 
 def _upload(ctx: Any, a: np.ndarray) -> Any:
