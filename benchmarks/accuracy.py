@@ -14,12 +14,7 @@ Outside CI (1e6 beams take minutes on 2 cores); docs/accuracy.md holds the figur
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
-import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -29,34 +24,13 @@ from beamsl.renderer import film, radius
 
 from . import scenes
 
-REPO = Path(__file__).resolve().parent.parent
 SWEEP = (0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0)  # times the automatic factor
 
 
 def sub_reference(scene: scenes.SpotFog, size: int, samples: int) -> np.ndarray:
     """The quadrature at ``samples`` x ``samples`` sub-pixel centres per pixel (cached)."""
-    key = json.dumps([scene.light.position, scene.light.direction, scene.light.cone_angle,
-                      scene.light.power, scene.bounds, scene.sigma_s, scene.sigma_a, scene.g,
-                      size, samples, (REPO / "tests" / "reference.py").read_text()])
-    path = scenes.cache_dir() / f"spot-sub-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npy"
-    if path.exists():
-        return np.load(path)
-    sys.path.insert(0, str(REPO / "tests"))
-    try:
-        from reference import spot_single_scatter
-    finally:
-        sys.path.remove(str(REPO / "tests"))
     cam = scenes.camera(size * samples, size * samples)
-    dirs = cam.ray_directions().reshape(-1, 3)
-    lt = scene.light
-    out = spot_single_scatter(cam.position, dirs, np.full(len(dirs), np.inf), lt.position,
-                              lt.direction, lt.cone_angle, lt.power, scene.sigma_s,
-                              scene.sigma_a, ("hg", scene.g), scene.bounds)
-    sub = out.reshape(cam.height, cam.width, 3)
-    tmp = path.with_suffix(f".{os.getpid()}.npy")
-    np.save(tmp, sub)
-    os.replace(tmp, path)
-    return sub
+    return scene.quadrature(cam, cam.ray_directions(), ["sub", size, samples])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,6 +20,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -106,11 +107,18 @@ class SpotFog:
 
     def reference(self, width: int, height: int, stride: int) -> np.ndarray:
         """Quadrature radiance on the error subsample of a width x height image (cached)."""
-        key = json.dumps([self.light.position, self.light.direction, self.light.cone_angle,
-                          self.light.power, self.bounds, self.sigma_s, self.sigma_a, self.g,
-                          width, height, stride,
-                          (REPO / "tests" / "reference.py").read_text()])
-        path = cache_dir() / f"spot-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npy"
+        cam = camera(width, height)
+        return self.quadrature(cam, subsample(cam.ray_directions(), stride),
+                               ["subsample", width, height, stride])
+
+    def quadrature(self, cam: beamsl.Camera, dirs: np.ndarray, key: list[Any]) -> np.ndarray:
+        """tests/reference.py's float64 single-scattering quadrature along the rays ``dirs``
+        (any shape, ending in 3) from ``cam``; cached on disk under ``key`` (which names the
+        rays) with the scene and the reference's source."""
+        text = json.dumps([self.light.position, self.light.direction, self.light.cone_angle,
+                           self.light.power, self.bounds, self.sigma_s, self.sigma_a, self.g,
+                           *key, (REPO / "tests" / "reference.py").read_text()])
+        path = cache_dir() / f"spot-{hashlib.sha256(text.encode()).hexdigest()[:20]}.npy"
         if path.exists():
             return np.load(path)
         sys.path.insert(0, str(REPO / "tests"))
@@ -118,15 +126,12 @@ class SpotFog:
             from reference import spot_single_scatter
         finally:
             sys.path.remove(str(REPO / "tests"))
-        cam = camera(width, height)
-        dirs = subsample(cam.ray_directions(), stride)
-        shape = dirs.shape
         flat = dirs.reshape(-1, 3)
         out = spot_single_scatter(cam.position, flat, np.full(len(flat), np.inf),
                                   self.light.position, self.light.direction,
                                   self.light.cone_angle, self.light.power, self.sigma_s,
                                   self.sigma_a, ("hg", self.g), self.bounds)
-        ref = out.reshape(shape)
+        ref = out.reshape(dirs.shape)
         tmp = path.with_suffix(f".{os.getpid()}.npy")
         np.save(tmp, ref)
         os.replace(tmp, path)
