@@ -57,6 +57,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 import beamsl  # noqa: E402
+from beamsl.renderer.opencl import forget_prepared  # noqa: E402
 
 from benchmarks import scenes  # noqa: E402
 
@@ -207,6 +208,8 @@ class Bench:
                opts: dict[str, bool]) -> beamsl.RenderResult:
         """One beamsl render with ``opts`` (OPTIMISED or UNOPTIMISED)."""
         options = beamsl.RenderOptions(tile=TILE, **opts)
+        # a whole render each time, binning included: an edit loop's reuse is timed apart
+        forget_prepared()
         return beamsl.render(self.shader(scene), beams, cam, scene.medium, options=options)
 
     def warm_up(self, scene: Any, beams: beamsl.Beams, cam: beamsl.Camera,

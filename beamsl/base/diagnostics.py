@@ -158,6 +158,14 @@ class BeamslError(Exception):
         return (type(self), (self.message, self.where))
 
 
+class RenderCancelled(BeamslError):
+    """A render stopped between kernel launches because its ``RenderOptions.cancel`` was
+    set (an editing session moved on to a newer edit)."""
+
+    def __init__(self) -> None:
+        super().__init__("render cancelled")
+
+
 class CompileError(BeamslError):
     """Raised by the front end when a program has errors; carries the diagnostics.
 

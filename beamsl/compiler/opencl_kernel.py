@@ -46,6 +46,12 @@ RENDER_GLOBALS: dict[str, GlobalC] = {
 # pixels a work-item shades, as (width, height) per lane count: square blocks let the
 # wedge test skip most of a thin beam's tile whatever its direction on screen
 BLOCKS = {1: (1, 1), 4: (2, 2), 8: (4, 2), 16: (4, 4)}
+# Each work-item walks a per-pair mask of the blocks that may meet the beam instead of
+# running the wedge test on each beam of its tile (docs/kernel.md, "Block masks"):
+# "device": the work-group computes them from the beams' wedges as it fetches a batch;
+# "host": binning computes them (binning.Bins.tile_masks), which costs more than it saves;
+# "off": the per-block wedge test.
+BLOCK_MASKS = "device"
 
 
 @dataclass
@@ -60,6 +66,13 @@ class KernelSource:
     beam_stride: int = len(BEAM_ROWS)  # floats per beam in the beam buffer
     attribute_rows: dict[str, list[int]] = field(default_factory=dict)
     prepass: bool = False  # has a bsl_beam_prepass kernel to run before bsl_render
+    # reads a block mask per tile list entry (binning.Bins.tile_masks for ``block``)
+    # instead of running the wedge test on each block
+    block_masks: bool = False
+
+    @property
+    def block(self) -> tuple[int, int]:
+        return BLOCKS[self.lanes]
 
     @property
     def items_per_tile(self) -> int:
@@ -146,7 +159,19 @@ def kernel_source(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lane
                          all_pairs=all_pairs, debug_nan=debug_nan, kernel_model=kernel_model)
     prepass = _prepass_kernel(record, _shader_params(iface), "\n".join(pre_lines)) if pre else ""
     return KernelSource(src + prepass, body_src, iface, lanes, tile, record.stride,
-                        record.attribute_rows, prepass=bool(pre))
+                        record.attribute_rows, prepass=bool(pre),
+                        block_masks=uses_block_masks(lanes, tile, all_pairs))
+
+
+def uses_block_masks(lanes: int, tile: int, all_pairs: bool) -> bool:
+    """Whether the kernel takes binning's block masks: with tile lists, one bit per block."""
+    return BLOCK_MASKS == "host" and _masks_fit(lanes, tile, all_pairs)
+
+
+def _masks_fit(lanes: int, tile: int, all_pairs: bool) -> bool:
+    bw, bh = BLOCKS[lanes]
+    return not all_pairs and tile % bw == 0 and tile % bh == 0 and \
+        (tile // bw) * (tile // bh) <= 64
 
 
 def _indented(lines: list[str], level: int) -> str:
@@ -183,6 +208,92 @@ __kernel void bsl_beam_prepass(
 {pre_stores}
 }}
 """
+
+
+def _device_mask() -> str:
+    """Work-item lid's beam's mask of the tile's blocks, from its wedge |n.a| <= s: a block
+    whose centre ray q has |n.q| > s |q|max + |n.r| hx + |n.u| hy (hx, hy: the half extents
+    of its pixel-centre slopes, |q|max over the tile) holds no ray in the wedge; margins
+    for float32 rounding."""
+    return """const float4 wv = batch_w[lid];
+        ulong m = ~0UL;
+        if (wv.w < 1.0f) {
+            const float nf = wv.x * fx + wv.y * fy + wv.z * fz;
+            const float nr = wv.x * rx + wv.y * ry + wv.z * rz;
+            const float nu = wv.x * ux + wv.y * uy + wv.z * uz;
+            const float thr = (wv.w * tile_q + fabs(nr) * blk_hx + fabs(nu) * blk_hy)
+                              * 1.0001f + 1e-5f;
+            const float l00 = nf + nr * blk_x0 + nu * blk_y0;
+            const float lx = nr * blk_dx, ly = nu * blk_dy;
+            /* per block row, the columns c with |l00 + k ly + c lx| <= thr, widened by
+               a tenth of a block against rounding */
+            const float ilx = 1.0f / fmax(fabs(lx), 1e-30f);
+            m = 0UL;
+            for (int k = 0; k < BSL_TILE / BSL_BLOCK_H; ++k) {
+                const float lk = (l00 + (float)k * ly) * (lx < 0.0f ? -1.0f : 1.0f);
+                const float c0 = fmax(ceil((-thr - lk) * ilx - 0.1f), 0.0f);
+                const float c1 = fmin(floor((thr - lk) * ilx + 0.1f) + 1.0f,
+                                      (float)(BSL_TILE / BSL_BLOCK_W));
+                if (c1 > c0)
+                    m |= (((2UL << ((int)c1 - 1)) - (1UL << (int)c0)))
+                         << (k * (BSL_TILE / BSL_BLOCK_W));
+            }
+        }
+        batch_m[lid] = m;"""
+
+
+def _tile_slopes() -> str:
+    """Per work-group: its tile's first block centre's slopes, the steps between blocks,
+    a block's half extents and the largest |q| of the tile's rays q = f + x r + y u."""
+    return """const float ka = tan_half_fov * aspect;
+    const float tile_px = (float)((tile % tiles_x) * BSL_TILE);
+    const float tile_py = (float)((tile / tiles_x) * BSL_TILE);
+    const float blk_x0 = (2.0f * (tile_px + 0.5f * BSL_BLOCK_W) / width - 1.0f) * ka;
+    const float blk_y0 = (1.0f - 2.0f * (tile_py + 0.5f * BSL_BLOCK_H) / height) * tan_half_fov;
+    const float blk_dx = 2.0f * BSL_BLOCK_W / width * ka;
+    const float blk_dy = -2.0f * BSL_BLOCK_H / height * tan_half_fov;
+    const float blk_hx = (BSL_BLOCK_W - 1) / (float)width * ka;
+    const float blk_hy = (BSL_BLOCK_H - 1) / (float)height * tan_half_fov;
+    const float qx = fmax(fabs((2.0f * (tile_px + 0.5f) / width - 1.0f) * ka),
+                          fabs((2.0f * (tile_px + BSL_TILE - 0.5f) / width - 1.0f) * ka));
+    const float qy = fmax(fabs((1.0f - 2.0f * (tile_py + 0.5f) / height) * tan_half_fov),
+                          fabs((1.0f - 2.0f * (tile_py + BSL_TILE - 0.5f) / height)
+                               * tan_half_fov));
+    const float tile_q = sqrt(1.0f + qx * qx + qy * qy) * 1.00001f;
+    """
+
+
+def _batch_loop_head_masks(device: bool) -> str:
+    """The loop over a tile's beams with block masks: the work-group fetches a batch of its
+    list entries and their masks into local memory; each work-item gathers its block's bit
+    of every mask (bit j: the batch's beam j) and walks the set bits, so its time follows
+    the beams that may hit its block, not the tile's list."""
+    fetch = ("""const int item = tile_items[k0 + lid];
+        batch_b[lid] = item;
+        batch_w[lid] = vload4(0, beams + (item & 0x7fffffff) * BSL_BEAM_STRIDE);
+        """ + _device_mask()) if device else """batch_b[lid] = tile_items[k0 + lid];
+        batch_m[lid] = tile_masks[k0 + lid];"""
+    return (_tile_slopes() if device else "") + f"""__local int batch_b[BSL_BATCH];
+    __local ulong batch_m[BSL_BATCH];
+    __local float4 batch_w[BSL_BATCH];
+    const int lid = get_local_id(0);
+    const int k_begin = tile_offsets[tile], k_end = tile_offsets[tile + 1];
+    for (int k0 = k_begin; k0 < k_end; k0 += BSL_BATCH) {{
+    const int nb = min(BSL_BATCH, k_end - k0);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (lid < nb) {{
+        {fetch}
+    }}
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (!active) continue;
+    ulong mine = 0;
+    for (int j = 0; j < nb; ++j)
+        mine |= ((batch_m[j] >> lid) & 1UL) << j;
+    while (mine != 0) {{
+        const int j = 63 - (int)clz(mine & (0UL - mine));
+        mine &= mine - 1UL;
+        const int b_item = batch_b[j];
+        const int b = b_item & 0x7fffffff;"""
 
 
 def _batch_loop_head(all_pairs: bool) -> str:
@@ -312,7 +423,10 @@ def _render_kernel(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
     bw, bh = BLOCKS[lanes]
     name = c_comment_text(shader.name)
     stride, args = record.stride, _shader_params(iface)
-    loop_head, wedge = _batch_loop_head(all_pairs), _wedge_test(all_pairs)
+    if BLOCK_MASKS != "off" and _masks_fit(lanes, tile, all_pairs):
+        loop_head, wedge = _batch_loop_head_masks(BLOCK_MASKS == "device"), ""
+    else:
+        loop_head, wedge = _batch_loop_head(all_pairs), _wedge_test(all_pairs)
     loads = _indented(_beam_loads(), 2)
     beam_values = _indented(record.attribute_loads() + record.hoisted_loads(), 2)
     contrib = _result(kind, shader.outputs_written)
@@ -336,7 +450,8 @@ __kernel void bsl_render(
     __global float* restrict out, const int width, const int height, const int tiles_x,
     const int tile_base,
     __global const int* restrict tile_offsets, __global const int* restrict tile_items,
-    __global const float* restrict beams, __global const int* restrict beam_ids,
+    __global const ulong* restrict tile_masks, __global const float* restrict beams,
+    __global const int* restrict beam_ids,
     const int nbeams,
     __global const float* restrict depth_tmax, const int has_depth,
     const float cam_x, const float cam_y, const float cam_z,

@@ -54,8 +54,8 @@ import numpy as np
 from aiohttp import WSMsgType, web
 
 from ..base.atomic import atomic_write_text
-from ..base.diagnostics import BeamslError, CompileError, Diagnostic, SourceCache, \
-    format_diagnostic
+from ..base.diagnostics import BeamslError, CompileError, Diagnostic, RenderCancelled, \
+    SourceCache, format_diagnostic
 from ..base.images import png_bytes
 from ..base.inputs import MAX_SCENE_BYTES, MAX_SOURCE_BYTES, read_limited
 from ..compiler.shader import Shader, compile as bsl_compile
@@ -213,8 +213,10 @@ class Session:
         ``self.scene``, never change it)."""
         return self.scene
 
-    def render(self, scene: Scene, level: str) -> Frame:
-        """Render ``scene`` at ``level`` (``preview``: 1/PREVIEW_DIVISOR size; ``full``)."""
+    def render(self, scene: Scene, level: str, cancel: threading.Event | None = None
+               ) -> Frame:
+        """Render ``scene`` at ``level`` (``preview``: 1/PREVIEW_DIVISOR size; ``full``);
+        once ``cancel`` is set the render stops with RenderCancelled."""
         if level not in LEVELS:
             raise BeamslError(f"unknown level {level!r} (preview or full)")
         cam = scene.camera
@@ -231,7 +233,7 @@ class Session:
             if built:
                 self._kernels.add(key)
                 self.builds += 1
-        image = scene.render().image
+        image = scene.render(cancel=cancel).image
         return Frame(encode_png(image), cam.width, cam.height, level,
                      time.perf_counter() - t0, built)
 
@@ -574,17 +576,22 @@ async def _file(request: web.Request) -> web.StreamResponse:
 
 class _Page:
     """One websocket: its edits go to the session; its render loop sends images, the
-    preview then the full size, and drops (or never starts) a render that a newer edit
-    made stale."""
+    preview then the full size; a newer edit cancels the render under way (between its
+    kernel launches) and drops its result, and the full size of a stale edit never
+    starts."""
 
     def __init__(self, app: web.Application, ws: web.WebSocketResponse) -> None:
         self.session, self.executor, self.ws = app[SESSION], app[EXECUTOR], ws
         self.seq = 0  # the latest edit; a render for an older one is stale
         self.wake = asyncio.Event()
+        self.cancel: threading.Event | None = None  # the render under way's
+        self.cancelled = 0  # renders stopped by a newer edit
 
     def edited(self) -> None:
         self.seq += 1
         self.wake.set()
+        if self.cancel is not None:
+            self.cancel.set()  # the render under way is stale: stop it at its next slice
 
     async def send(self, kind: str, **data: Any) -> None:
         if not self.ws.closed:
@@ -599,9 +606,13 @@ class _Page:
             for level in LEVELS:
                 if seq != self.seq:
                     break
+                self.cancel = threading.Event()
                 try:
                     frame = await loop.run_in_executor(self.executor, self.session.render,
-                                                       scene, level)
+                                                       scene, level, self.cancel)
+                except RenderCancelled:
+                    self.cancelled += 1
+                    break
                 except BeamslError as exc:
                     await self.send("error", message=_one_line(exc), seq=seq)
                     break

@@ -66,6 +66,9 @@ class RenderOptions:
     # pairs binning proves unclipped take the kernel's closed-form Equation 3 sample
     # (docs/kernel.md); off: every pair takes the exact clipped-chord sample
     fast_path: bool = False  # docs/kernel.md: its binning test costs what it saves
+    # something with ``is_set()`` (a threading.Event): once set, the render stops between
+    # kernel launches with RenderCancelled, and it launches in short slices to notice soon
+    cancel: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_filter(self.filter, self.filter_stddev, self.samples)
@@ -81,6 +84,9 @@ class RenderOptions:
         if self.tile % self.lanes:
             raise BeamslError(f"'tile' must be a multiple of 'lanes' ({self.lanes}), "
                               f"got {self.tile}")
+        if self.cancel is not None and not callable(getattr(self.cancel, "is_set", None)):
+            raise BeamslError(f"'cancel' must have is_set() (a threading.Event), got "
+                              f"{type(self.cancel).__name__}")
         for flag in ("binning", "specialise", "fast_path"):
             if not isinstance(getattr(self, flag), (bool, np.bool_)):
                 raise BeamslError(f"'{flag}' must be true or false, got "

@@ -61,6 +61,9 @@ class Bins:
     # chord clipped by the segment's end planes, the eye or a near-parallel view
     # (``_unclipped``), so the kernel may take Equation 3 as it stands
     tile_fast: np.ndarray | None = None
+    # per item (with ``blocks``): bit by * (tile // bw) + bx set for each bw x bh block of
+    # the tile that the segment's capsule may meet (``_block_masks``); uint64
+    tile_masks: np.ndarray | None = None
 
     @property
     def ntiles(self) -> int:
@@ -136,12 +139,14 @@ def _tile_tmax(depth_tmax: np.ndarray, tile: int, tiles_x: int, tiles_y: int) ->
 
 @dataclass
 class _Footprints:
+    px: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]   # pixel box col0, col1, row0, row1
     c0: np.ndarray
     c1: np.ndarray
     r0: np.ndarray
     r1: np.ndarray
     live: np.ndarray
     refine: np.ndarray
+    wedge: np.ndarray     # where the wedge |m.q| <= ratio |q| holds the capsule's rays
     m: np.ndarray
     ratio: np.ndarray
     dmin: np.ndarray
@@ -220,13 +225,13 @@ def _footprints(p0: np.ndarray, p1: np.ndarray, radius: np.ndarray, cam: Camera,
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(dmin > 0, rp / dmin, np.inf)
     c0, c1, r0, r1 = col0 // tile, col1 // tile, row0 // tile, row1 // tile
-    refine = (live & ~everywhere & (m_len > 1e-9 * scale) & (ratio < 1.0)
-              & (c1 > c0) & (r1 > r0))
+    wedge = live & ~everywhere & (m_len > 1e-9 * scale) & (ratio < 1.0)
+    refine = wedge & (c1 > c0) & (r1 > r0)
     m = m / np.where(m_len > 0, m_len, 1.0)[:, None]
     length = np.sqrt(e2)
     d = e / np.where(length > 0, length, 1.0)[:, None]
-    return _Footprints(c0, c1, r0, r1, live, refine, m, ratio, dmin, p0, d, length, rp,
-                       int(behind.sum()),
+    return _Footprints((col0, col1, row0, row1), c0, c1, r0, r1, live, refine, wedge, m,
+                       ratio, dmin, p0, d, length, rp, int(behind.sum()),
                        int(outside.sum()), int(too_far.sum()), int((everywhere & live).sum()),
                        _fast_set_up(p0, p1, d, length, rp) if fast else None)
 
@@ -252,7 +257,17 @@ def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.nda
     y2 = np.maximum(ty_a ** 2, ty_b ** 2)[rr]
     c = np.repeat(fp.ratio[ri] * (1 + 1e-9), rn) * np.sqrt(x2 + y2)
     mx, my, mz = (np.repeat(fp.m[ri, i], rn) for i in range(3))
-    ya, yb = my * ty_a[rr], my * ty_b[rr]
+    x_lo, x_hi = _wedge_x(mx, my, mz, c, ty_a[rr], ty_b[rr])
+    cs[at] = np.maximum(cs[at], np.searchsorted(tx_b, x_lo, side="left"))
+    ce[at] = np.minimum(ce[at], np.searchsorted(tx_a, x_hi, side="right") - 1)
+    return sid, row, cs, ce
+
+
+def _wedge_x(mx: np.ndarray, my: np.ndarray, mz: np.ndarray, c: np.ndarray, ya: np.ndarray,
+             yb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The slopes x (padded outwards) of the rays q = (x, y, 1), y in a band [yb, ya], with
+    |m.q| <= c; an empty interval has x_lo > x_hi."""
+    ya, yb = my * ya, my * yb
     lo_v = -c - mz - np.maximum(ya, yb)   # mx x in [lo_v, hi_v]
     hi_v = c - mz - np.minimum(ya, yb)
     flat = np.abs(mx) <= 1e-300
@@ -265,9 +280,27 @@ def _row_spans(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, tx_a: np.nda
         open_ = (lo_v <= 0.0) & (hi_v >= 0.0)
         x_lo = np.where(flat, np.where(open_, -np.inf, np.inf), x_lo)
         x_hi = np.where(flat, np.where(open_, np.inf, -np.inf), x_hi)
-    cs[at] = np.maximum(cs[at], np.searchsorted(tx_b, x_lo, side="left"))
-    ce[at] = np.minimum(ce[at], np.searchsorted(tx_a, x_hi, side="right") - 1)
-    return sid, row, cs, ce
+    return x_lo, x_hi
+
+
+@dataclass
+class _Blocks:
+    """The bw x bh pixel blocks of the tile grid (the kernel's work-items): their size, per
+    tile, per global block row the padded slopes Y/Z of its first and last pixel-centre
+    rays (as ``_Grid``'s per tile), and the map from a slope X/Z to a frame pixel column,
+    x * px_scale + px_shift (the crop's column, pixel centres at whole numbers)."""
+
+    bw: int
+    bh: int
+    nbx: int
+    nby: int
+    by_a: np.ndarray
+    by_b: np.ndarray
+    px_scale: float
+    px_shift: float
+    columns: int                 # pixel columns of the tile grid
+    lut: np.ndarray | None       # with 8 blocks a row: the row's byte per (first, end)
+    small: type = np.int16       # holds any block column
 
 
 @dataclass
@@ -288,10 +321,41 @@ class _Grid:
     # per tile, with ``fast``: a cone around its pixel-centre rays (axis, cos and sin of
     # its half angle)
     cone: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    blocks: _Blocks | None = None
+
+
+def _ray_slopes(first: np.ndarray, last: np.ndarray, origin: int, frame: int, k: float,
+                sign: float) -> tuple[np.ndarray, np.ndarray]:
+    """Slopes of the pixel-centre rays of pixels ``first`` and ``last`` (of a crop at
+    ``origin`` in a frame ``frame`` pixels across), padded outwards: X/Z (sign 1) left to
+    right, Y/Z (sign -1) top to bottom."""
+    pad = _PIXEL_PAD * 2 * k / frame
+    a = sign * (2 * (origin + first + 0.5) / frame - 1) * k - sign * pad
+    b = sign * (2 * (origin + last + 0.5) / frame - 1) * k + sign * pad
+    return a, b
+
+
+def _blocks(camera: Camera, tile: int, tiles_x: int, tiles_y: int,
+            block: tuple[int, int]) -> _Blocks:
+    bw, bh = block
+    if tile % bw or tile % bh or (tile // bw) * (tile // bh) > 64:
+        raise BeamslError(f"{bw}x{bh} blocks do not split a {tile}x{tile} tile into at most "
+                          f"64", "binning")
+    kx = camera.tan_half_fov * camera.aspect
+    (ox, oy), (fw, fh) = camera.origin, camera.frame_size
+    rows = np.arange(tiles_y * tile // bh) * bh
+    by_a, by_b = _ray_slopes(rows, rows + bh - 1, oy, fh, camera.tan_half_fov, -1.0)
+    lut = None
+    if tile // bw == 8:
+        lo, end = np.meshgrid(np.arange(9), np.arange(9), indexing="ij")
+        lut = np.where(end > lo, (1 << end) - (1 << lo), 0).astype(np.uint8).ravel()
+    small = np.int16 if tiles_x * tile < 1 << 14 else np.int32
+    return _Blocks(bw, bh, tile // bw, tile // bh, by_a, by_b, fw / (2 * kx),
+                   fw / 2 - 0.5 - ox, tiles_x * tile, lut, small)
 
 
 def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None,
-          fast: bool = False) -> _Grid:
+          fast: bool = False, block: tuple[int, int] | None = None) -> _Grid:
     w, h = camera.width, camera.height
     tiles_x, tiles_y = -(-w // tile), -(-h // tile)
     tile_far = None
@@ -318,7 +382,8 @@ def _grid(camera: Camera, tile: int, depth_tmax: np.ndarray | None,
     ty_a = (1 - 2 * (first + 0.5) / fh) * camera.tan_half_fov + pad_y
     ty_b = (1 - 2 * (last + 0.5) / fh) * camera.tan_half_fov - pad_y
     cone = _tile_cones(tx_a, tx_b, ty_a, ty_b) if fast else None
-    return _Grid(tile, tiles_x, tiles_y, tx_a, tx_b, ty_a, ty_b, tile_far, far, cone)
+    blocks = _blocks(camera, tile, tiles_x, tiles_y, block) if block is not None else None
+    return _Grid(tile, tiles_x, tiles_y, tx_a, tx_b, ty_a, ty_b, tile_far, far, cone, blocks)
 
 
 def _tile_cones(tx_a: np.ndarray, tx_b: np.ndarray, ty_a: np.ndarray, ty_b: np.ndarray
@@ -393,7 +458,7 @@ def _unclipped(fp: _Footprints, sid: np.ndarray, tile_id: np.ndarray,
 
 def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
                ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray],
-                          dict[str, int]]:
+                          dict[str, int], list[np.ndarray]]:
     """Tile ids and segment indices of the (tile, segment) pairs of segments
     [lo, lo + _CHUNK), in steps of about _MAX_ROWS (segment, tile row) pairs, and their
     culling counts."""
@@ -402,6 +467,7 @@ def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
     tiles_out: list[np.ndarray] = []
     items_out: list[np.ndarray] = []
     fast_out: list[np.ndarray] = []
+    masks_out: list[np.ndarray] = []
     f, r, t = camera.basis()
     basis = np.stack([r, t, f], axis=1)
     shift = np.asarray(seg.camera_position, dtype=np.float64) - camera.position
@@ -419,45 +485,117 @@ def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
     group = (np.cumsum(nrows) - nrows) // _MAX_ROWS
     cuts = np.concatenate([[0], np.flatnonzero(np.diff(group)) + 1, [len(live)]])
     for g0, g1 in zip(cuts[:-1], cuts[1:]):
-        tile_id, sid = _tile_pairs(fp, live[g0:g1], nrows[g0:g1], grid, st)
+        tile_id, sid, masks = _tile_pairs(fp, live[g0:g1], nrows[g0:g1], grid, st)
+        if masks is not None:
+            masks_out.append(masks)
         tiles_out.append(tile_id)
         items_out.append((sid + lo).astype(np.int32))
         if grid.cone is not None:
             fast_out.append(_unclipped(fp, sid, tile_id, grid.cone))
-    return tiles_out, items_out, fast_out, st
+    return tiles_out, items_out, fast_out, st, masks_out
+
+
+def _block_masks(fp: _Footprints, sid: np.ndarray, row: np.ndarray, rep: np.ndarray,
+                 col: np.ndarray, grid: _Grid) -> np.ndarray:
+    """Per pair (``rep``: its (segment, tile row) entry ``sid``, ``row``; ``col``: its tile
+    column), the uint64 mask of the tile's blocks the segment's capsule may meet: per block
+    row, the block columns of the segment's pixel box that meet its wedge |m.q| <= c
+    (step 2, c bounding ratio |q| over the tile row), none in block rows outside the box.
+    Over a tile row's block rows (uniform bands of y) the wedge's x interval moves by a
+    constant step, so each entry solves it once."""
+    b = grid.blocks
+    assert b is not None
+    col0, col1, row0, row1 = (a[sid] for a in fp.px)
+    n = len(sid)
+    w_lo, w_hi, w_step = np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n)  # pixels
+    ref = np.flatnonzero(fp.wedge[sid])
+    if len(ref):
+        rs, rr = sid[ref], row[ref]
+        x2 = 1.0 + np.maximum(grid.tx_a[fp.c0[rs]] ** 2, grid.tx_b[fp.c1[rs]] ** 2)
+        y2 = np.maximum(grid.ty_a ** 2, grid.ty_b ** 2)[rr]
+        c = fp.ratio[rs] * (1 + 1e-9) * np.sqrt(x2 + y2)
+        mx, my, mz = (fp.m[rs, i] for i in range(3))
+        ok = np.abs(mx) > 1e-12 * (np.abs(my) + np.abs(mz) + c)   # else: the box alone
+        ref, rr, c, mx, my, mz = ref[ok], rr[ok], c[ok], mx[ok], my[ok], mz[ok]
+        g = rr * b.nby
+        x_lo, x_hi = _wedge_x(mx, my, mz, c, b.by_a[g], b.by_b[g])
+        step = -my * (b.by_a[1] - b.by_a[0]) / mx if b.nby > 1 else np.zeros_like(mx)
+        pad = 1e-7 * (1.0 + np.maximum(np.abs(x_lo), np.abs(x_hi)) + b.nby * np.abs(step))
+        w_lo[ref] = (x_lo - pad) * b.px_scale + (b.px_shift - _PIXEL_PAD)
+        w_hi[ref] = (x_hi + pad) * b.px_scale + (b.px_shift + _PIXEL_PAD)
+        w_step[ref] = step * b.px_scale
+    k = np.arange(b.nby, dtype=np.float64)[None, :]
+    shift = b.bw.bit_length() - 1                          # bw is a power of two
+    q = w_lo[:, None] + k * w_step[:, None]
+    np.maximum(q, col0[:, None], out=q)
+    np.minimum(q, b.columns, out=q)
+    lo = np.ceil(q, out=q).astype(b.small) >> shift
+    q = w_hi[:, None] + k * w_step[:, None]
+    np.minimum(q, col1[:, None], out=q)
+    np.maximum(q, -1.0, out=q)
+    hi = (np.floor(q, out=q).astype(b.small) >> shift) + 1   # exclusive
+    kk = np.arange(b.nby)[None, :]
+    rshift = b.bh.bit_length() - 1
+    inside = (kk >= ((row0 >> rshift) - row * b.nby)[:, None]) & \
+        (kk <= ((row1 >> rshift) - row * b.nby)[:, None])
+    np.multiply(hi, inside, out=hi)
+    base = (col * b.nbx).astype(b.small)[:, None]
+    first = lo[rep]
+    first -= base
+    np.maximum(first, 0, out=first)
+    np.minimum(first, b.nbx, out=first)
+    end = hi[rep]
+    end -= base
+    np.maximum(end, first, out=end)          # an empty row: end == first
+    np.minimum(end, b.nbx, out=end)
+    if b.lut is not None and b.nby == 8:
+        first *= 9
+        first += end
+        return np.ascontiguousarray(b.lut[first]).view("<u8").ravel()
+    one = np.uint64(1)
+    bits = np.where(end > first, (np.uint64(2) << np.maximum(end - 1, 0).astype(np.uint64))
+                    - (one << first.astype(np.uint64)), np.uint64(0))
+    shifts = (np.arange(b.nby, dtype=np.uint64) * np.uint64(b.nbx))[None, :]
+    return np.bitwise_or.reduce(bits << shifts, axis=1)
 
 
 def _tile_pairs(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, grid: _Grid,
-                st: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+                st: dict[str, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The (tile id, segment) pairs of the segments ``idx`` (chunk-relative): their row
-    spans (step 2) expanded tile by tile, less tiles beyond the depth (step 3)."""
+    spans (step 2) expanded tile by tile, less tiles beyond the depth (step 3); with
+    ``grid.blocks``, their block masks (``_block_masks``)."""
     sid, row, cs, ce = _row_spans(fp, idx, nrows, grid.tx_a, grid.tx_b, grid.ty_a, grid.ty_b)
     boxed = int((fp.c1[sid] - fp.c0[sid] + 1).sum())
     cnt = np.maximum(ce - cs + 1, 0)
     st["culled_refine"] += boxed - int(cnt.sum())
     rep = np.repeat(np.arange(len(sid)), cnt)
     col = cs[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    masks = _block_masks(fp, sid, row, rep, col, grid) if grid.blocks is not None else None
     tile_id = row[rep] * grid.tiles_x + col
     sid = sid[rep]
     if grid.tile_far is not None:
         deep = fp.dmin[sid] > grid.tile_far[tile_id]
         st["culled_depth_pairs"] += int(deep.sum())
         tile_id, sid = tile_id[~deep], sid[~deep]
-    return tile_id, sid
+        masks = masks[~deep] if masks is not None else None
+    return tile_id, sid, masks
 
 
 def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
-                 depth_tmax: np.ndarray | None = None, fast: bool = False) -> Bins:
+                 depth_tmax: np.ndarray | None = None, fast: bool = False,
+                 blocks: tuple[int, int] | None = None) -> Bins:
     """Bin ``seg`` (positions relative to ``seg.camera_position``) for ``camera``.
 
     ``depth_tmax``: optional (H, W) per-pixel ray ends (``camera.ray_tmax()``). Returns
     ``Bins`` whose ``stats`` count segments culled behind the eye, outside the frustum and
     beyond the depth, segments covering every tile, candidate and final (segment, tile) pairs.
     ``fast``: also flag each pair whose chords cannot be clipped (``Bins.tile_fast``).
+    ``blocks``: (bw, bh), at most 64 blocks a tile: also give each pair the mask of the
+    tile's blocks its segment may meet (``Bins.tile_masks``).
     """
     if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or tile < 1:
         raise BeamslError(f"'tile' must be a whole number >= 1, got {tile!r}", "binning")
-    grid = _grid(camera, int(tile), depth_tmax, fast)
+    grid = _grid(camera, int(tile), depth_tmax, fast, blocks)
     chunks = range(0, len(seg), _CHUNK)
     workers = min(len(chunks), os.cpu_count() or 1, _MAX_THREADS)
     if workers > 1:  # NumPy releases the GIL in its array loops
@@ -468,6 +606,7 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     tiles_out = [t for d in done for t in d[0]]
     items_out = [i for d in done for i in d[1]]
     fast_out = [i for d in done for i in d[2]]
+    masks_out = [i for d in done for i in d[4]]
     stats = {"segments": len(seg), **{k: sum(d[3][k] for d in done) for k in _COUNTS}}
     tile_ids = np.concatenate(tiles_out) if tiles_out else np.zeros(0, np.int64)
     items = np.concatenate(items_out) if items_out else np.zeros(0, np.int32)
@@ -484,5 +623,8 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     if fast:
         tile_fast = (np.concatenate(fast_out) if fast_out else np.zeros(0, bool))[order]
         stats["fast_pairs"] = int(tile_fast.sum())
+    tile_masks = None
+    if blocks is not None:
+        tile_masks = (np.concatenate(masks_out) if masks_out else np.zeros(0, np.uint64))[order]
     return Bins(offsets.astype(np.int32), items[order], grid.tiles_x, grid.tiles_y, grid.tile,
-                camera.width, camera.height, stats, tile_fast)
+                camera.width, camera.height, stats, tile_fast, tile_masks)

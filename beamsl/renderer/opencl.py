@@ -3,13 +3,15 @@ from __future__ import annotations
 
 import hashlib
 import os
+import threading
 import time
 from collections import OrderedDict
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..base.diagnostics import BeamslError
+from ..base.diagnostics import BeamslError, RenderCancelled
 from ..base.paths import cache_subdir
 from ..compiler.opencl_kernel import BEAM_ROWS, FAST_BIT, KernelSource
 from . import pocl_cache
@@ -27,6 +29,7 @@ _PROGRAMS: "OrderedDict[str, Any]" = OrderedDict()
 MAX_PROGRAMS = 32
 BUILD_OPTIONS: list[str] = []
 SLICE_S = 0.5  # seconds of rendering per kernel launch (the longest wait for Ctrl-C)
+SLICE_CANCEL_S = 0.03  # a cancellable (interactive) render's: a newer edit waits at most this
 
 
 _POCL_CACHE_SET_UP = False
@@ -152,18 +155,102 @@ def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
     return buf, ids
 
 
-def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResult:
-    """Render ``beams`` seen by ``camera`` with the binding's kernel: build it, list each
-    tile's segments, run the per-beam pre-pass, then launch the tiles in timed slices."""
+@dataclass(eq=False)
+class Prepared:
+    """What a render keeps between renders that change only interactive parameters: the
+    built kernel, the segments and their tile lists, and the device buffers (the beam
+    records as packed, before the pre-pass writes its per-beam values into a copy)."""
+
+    ctx: Any
+    queue: Any
+    prg: Any
+    kern: Any
+    seg: Any
+    culled: int
+    cull_bound: float
+    offsets: np.ndarray
+    launch: list[range]
+    pairs: int
+    fast_pairs: int
+    bin_s: float
+    build_s: float
+    nbytes: int
+    buffers: dict[str, Any] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)  # one render at a time
+
+
+# prepared renders by scene content, least recently used first: an editing session keeps
+# its preview's and its full image's, a sequence moves on.  MAX_PREPARED_BYTES bounds them,
+# and a new render first lets them go down to half of it, so a render of something else
+# (the next frame) holds at most that much more memory than it would without them
+_PREPARED: "OrderedDict[str, Prepared]" = OrderedDict()
+MAX_PREPARED = 4
+MAX_PREPARED_BYTES = 256 << 20
+
+
+def forget_prepared() -> None:
+    """Drop every prepared render, so the next render bins and uploads from nothing (the
+    benchmark times whole renders)."""
+    _PREPARED.clear()
+
+
+def _digest(h: Any, a: Any) -> None:
+    if a is None:
+        h.update(b"-")
+        return
+    arr = np.ascontiguousarray(a)
+    h.update(f"{arr.dtype.str}{arr.shape}".encode())
+    if arr.size:
+        h.update(memoryview(arr).cast("B"))
+
+
+def _prepared_key(binding: Binding, beams: Beams, camera: Camera, ks: KernelSource) -> str:
+    """What a prepared render depends on: the kernel's source and device, the shader (its
+    attribute defaults fill the segments), the options binning reads, the medium (culling),
+    every beam array and the camera."""
+    h = hashlib.blake2b(digest_size=20)
+    o = binding.options
+    m = binding.medium
+    h.update(repr((ks.source, binding.shader.source_hash, o.device, o.tile, o.lanes,
+                   o.binning, o.fast_path, o.cull_tolerance, o.kernel, m.sigma_s.tolist(),
+                   m.sigma_a.tolist(), m.phase, m.g, repr(m.bounds))).encode())
+    for name in ("start", "direction", "length", "radius", "power", "beam_id"):
+        _digest(h, getattr(beams, name))
+    for k in sorted(beams.attributes):
+        h.update(k.encode())
+        _digest(h, beams.attributes[k])
+    c = beams.curves
+    if c is not None:
+        for name in ("vertices", "offsets", "radius", "power", "beam_id"):
+            _digest(h, getattr(c, name, None))
+        for k in sorted(c.attributes):
+            h.update(k.encode())
+            _digest(h, c.attributes[k])
+    h.update(repr((camera.position.tolist(), camera.look_at.tolist(), camera.up.tolist(),
+                   camera.fov, camera.width, camera.height, camera.window)).encode())
+    _digest(h, camera.depth)
+    return h.hexdigest()
+
+
+def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, bool]:
+    """The built kernel, segments, tile lists and device buffers of this render, and
+    whether they were reused from one of the last renders of the same scene content (only
+    values that are kernel arguments, interactive parameters, may differ)."""
     import pyopencl as cl
 
-    t0 = time.perf_counter()
     options = binding.options
     ks = binding.kernel()
+    key = _prepared_key(binding, beams, camera, ks)
+    p = _PREPARED.get(key)
+    if p is not None:
+        _PREPARED.move_to_end(key)
+        return p, True
+    while _PREPARED and sum(q.nbytes for q in _PREPARED.values()) > MAX_PREPARED_BYTES // 2:
+        _PREPARED.popitem(last=False)
     ctx = get_context(options.device)
     t_c = time.perf_counter()
     prg = build_program(ctx, ks.source)
-    t_build = time.perf_counter() - t_c
+    build_s = time.perf_counter() - t_c
     kern = cl.Kernel(prg, "bsl_render")
     _check_work_group(ctx, kern, ks, options)
     queue = cl.CommandQueue(ctx)
@@ -172,32 +259,76 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     tmax = camera.ray_tmax()
     has_depth = camera.depth is not None
     t_b = time.perf_counter()
-    offsets, items, pairs, fast_pairs = _tile_lists(seg, camera, options,
-                                                    tmax if has_depth else None)
-    t_bin = time.perf_counter() - t_b
+    offsets, items, masks, pairs, fast_pairs = _tile_lists(
+        seg, camera, options, tmax if has_depth else None,
+        ks.block if ks.block_masks else None)
+    bin_s = time.perf_counter() - t_b
     # the kernel works in frame pixels (a crop's rays are its frame's): it runs the crop's
     # tiles of the frame's tile grid, into buffers spanning the frame's rows down to the crop's
     (ox, oy), (FW, FH) = camera.origin, camera.frame_size
     offsets, launch = _frame_tiles(camera, options.tile, offsets)
-    tiles_x = -(-FW // options.tile)
     beam_buf, ids = pack_beams(seg, ks)
     mf = cl.mem_flags
-    out = np.zeros((H, FW, 3), dtype=np.float32)
-    out_buf = cl.Buffer(ctx, mf.WRITE_ONLY, (oy + H) * FW * 3 * 4)
-    f, r, u = camera.basis()
     with np.errstate(over="ignore"):  # ray ends past float32's range: unbounded (inf)
         tmax32 = np.asarray(tmax, dtype=np.float32)
     if has_depth and camera.window is not None:
         tmax32 = np.pad(tmax32, ((oy, 0), (ox, FW - ox - W)))
-    depth_buf = _upload(ctx, tmax32.reshape(-1) if has_depth else np.zeros(1, np.float32))
-    beams_dev = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=beam_buf)
-    ids_dev = _upload(ctx, ids)
+    bufs = {"out": cl.Buffer(ctx, mf.WRITE_ONLY, (oy + H) * FW * 3 * 4),
+            "depth": _upload(ctx, tmax32.reshape(-1) if has_depth else np.zeros(1, np.float32)),
+            "packed": _upload(ctx, beam_buf),
+            "beams": cl.Buffer(ctx, mf.READ_WRITE, max(beam_buf.nbytes, 4)),
+            "ids": _upload(ctx, ids), "offsets": _upload(ctx, offsets),
+            "items": _upload(ctx, items), "masks": _upload(ctx, masks)}
+    nbytes = 2 * beam_buf.nbytes + ids.nbytes + items.nbytes + masks.nbytes + (oy + H) * FW * 12
+    p = Prepared(ctx, queue, prg, kern, seg, culled, cull_bound, offsets, launch, pairs,
+                 fast_pairs, bin_s, build_s, nbytes, bufs)
+    if nbytes <= MAX_PREPARED_BYTES:
+        _PREPARED[key] = p
+        while len(_PREPARED) > MAX_PREPARED or \
+                sum(q.nbytes for q in _PREPARED.values()) > MAX_PREPARED_BYTES:
+            _PREPARED.popitem(last=False)
+    return p, False
+
+
+def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResult:
+    """Render ``beams`` seen by ``camera`` with the binding's kernel: build it, list each
+    tile's segments (both kept for the next render of the same scene: ``prepare``), run
+    the per-beam pre-pass with this render's parameter values, then launch the tiles in
+    timed slices."""
+    import pyopencl as cl
+
+    t0 = time.perf_counter()
+    options = binding.options
+    p, reused = prepare(binding, beams, camera)
+    with p.lock:
+        return _render_prepared(p, reused, binding, camera, t0)
+
+
+def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera,
+                     t0: float) -> RenderResult:
+    import pyopencl as cl
+
+    options = binding.options
+    # this binding's kernel interface: the same source may take other textures by name
+    ks = binding.kernel()
+    ctx, queue, kern, seg, bufs = p.ctx, p.queue, p.kern, p.seg, p.buffers
+    W, H = camera.width, camera.height
+    (ox, oy), (FW, FH) = camera.origin, camera.frame_size
+    tiles_x = -(-FW // options.tile)
+    has_depth = camera.depth is not None
+    out = np.zeros((H, FW, 3), dtype=np.float32)
+    f, r, u = camera.basis()
+    nbeam_bytes = int(bufs["packed"].size)
+    if len(seg.radius):
+        cl.enqueue_copy(queue, bufs["beams"], bufs["packed"], byte_count=nbeam_bytes)
     cam_pos = [np.float32(x) for x in camera.position]
     extra = shader_args(ctx, ks, binding)
-    queue_prepass(prg, queue, ks, beams_dev, ids_dev, len(seg.radius), cam_pos, extra)
-    args: list[Any] = [out_buf, np.int32(FW), np.int32(FH), np.int32(tiles_x), np.int32(0),
-                       _upload(ctx, offsets), _upload(ctx, items), beams_dev, ids_dev,
-                       np.int32(len(seg.radius)), depth_buf, np.int32(has_depth), *cam_pos,
+    queue_prepass(p.prg, queue, ks, bufs["beams"], bufs["ids"], len(seg.radius), cam_pos,
+                  extra)
+    args: list[Any] = [bufs["out"], np.int32(FW), np.int32(FH), np.int32(tiles_x),
+                       np.int32(0), bufs["offsets"], bufs["items"], bufs["masks"], bufs["beams"],
+                       bufs["ids"], np.int32(len(seg.radius)), bufs["depth"],
+                       np.int32(has_depth), *cam_pos,
                        *[np.float32(x) for x in f], *[np.float32(x) for x in r],
                        *[np.float32(x) for x in u],
                        np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(FW / FH),
@@ -205,24 +336,27 @@ def render_opencl(binding: Binding, beams: Beams, camera: Camera) -> RenderResul
     nan_buf = None
     if options.debug_nan:
         nan_report = np.array([-1, -1], dtype=np.int32)
-        nan_buf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=nan_report)
+        nan_buf = cl.Buffer(ctx, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                            hostbuf=nan_report)
         args.append(nan_buf)
     kern.set_args(*args)
     t_r = time.perf_counter()
-    _launch_in_slices(ctx, queue, kern, offsets, ks.items_per_tile, options.progress, launch)
-    cl.enqueue_copy(queue, out, out_buf, src_offset=oy * FW * 3 * 4)
+    _launch_in_slices(ctx, queue, kern, p.offsets, ks.items_per_tile, options.progress,
+                      p.launch, options.cancel)
+    cl.enqueue_copy(queue, out, bufs["out"], src_offset=oy * FW * 3 * 4)
     queue.finish()
     if FW != W:
         out = np.ascontiguousarray(out[:, ox:ox + W])
     t_render = time.perf_counter() - t_r
     stats: dict[str, Any] = {"backend": "opencl", "device": ctx.devices[0].name,
-                             "segments": len(seg.radius), "pairs": pairs,
+                             "segments": len(seg.radius), "pairs": p.pairs,
                              "tiles": -(-W // options.tile) * -(-H // options.tile),
-                             "build_s": t_build, "bin_s": t_bin,
+                             "build_s": 0.0 if reused else p.build_s,
+                             "bin_s": 0.0 if reused else p.bin_s,
                              "render_s": t_render, "total_s": time.perf_counter() - t0,
-                             "fast_pairs": fast_pairs,
-                             "lanes": options.lanes, "culled": culled,
-                             "cull_error_bound": cull_bound}
+                             "fast_pairs": p.fast_pairs, "reused": reused,
+                             "lanes": options.lanes, "culled": p.culled,
+                             "cull_error_bound": p.cull_bound}
     if nan_buf is not None:
         stats.update(_nan_report(queue, nan_buf, FW, (ox, oy)))
     return RenderResult(out, stats)
@@ -291,24 +425,29 @@ def _segments(binding: Binding, beams: Beams, camera: Camera) -> tuple[Any, int,
 
 
 def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
-                depth_tmax: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int, int]:
+                depth_tmax: np.ndarray | None, block: tuple[int, int] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
     """Per-tile segment lists (CSR offsets and items, int32, FAST_BIT set on the pairs
-    binning proved unclipped, with ``options.fast_path``), the pair count and the fast
-    pairs' count; with binning off, empty lists (the kernel then pairs every segment with
-    every tile, on the exact path)."""
+    binning proved unclipped, with ``options.fast_path``), per item the uint64 mask of
+    the tile's ``block``-sized blocks its segment may meet (for a kernel that takes them,
+    ``KernelSource.block_masks``; else one zero), the pair count and the fast pairs'
+    count; with binning off, empty lists (the kernel then pairs every segment with every
+    tile, on the exact path)."""
     T = options.tile
     ntiles = -(-camera.width // T) * -(-camera.height // T)
+    no_masks = np.zeros(1, dtype=np.uint64)
     if options.binning:
         bins = bin_segments(seg, camera, tile=T, depth_tmax=depth_tmax,
-                            fast=options.fast_path)
+                            fast=options.fast_path, blocks=block)
         offsets = np.asarray(bins.tile_offsets, dtype=np.int32)
         items = np.asarray(bins.tile_items, dtype=np.int32)
         fast = 0
         if bins.tile_fast is not None:
             items = items | np.where(bins.tile_fast, np.int32(-FAST_BIT), np.int32(0))
             fast = int(bins.stats["fast_pairs"])
-        return offsets, items, int(offsets[-1]), fast
-    return (np.zeros(ntiles + 1, dtype=np.int32), np.zeros(1, dtype=np.int32),
+        masks = bins.tile_masks if bins.tile_masks is not None else no_masks
+        return offsets, items, masks, int(offsets[-1]), fast
+    return (np.zeros(ntiles + 1, dtype=np.int32), np.zeros(1, dtype=np.int32), no_masks,
             len(seg.radius) * ntiles, 0)
 
 
@@ -343,25 +482,31 @@ def shader_args(ctx: Any, ks: Any, binding: Binding,
 
 
 def _launch_in_slices(ctx: Any, queue: Any, kern: Any, offsets: np.ndarray, per_tile: int,
-                      progress: bool, spans: Sequence[range] | None = None) -> None:
+                      progress: bool, spans: Sequence[range] | None = None,
+                      cancel: Any = None) -> None:
     """Run ``kern`` over every tile, one work-group of ``per_tile`` items per tile, in
     slices of about SLICE_S seconds, so that the progress bar moves and a signal (Ctrl-C,
     SIGTERM) is acted on promptly: Python runs its handlers only between launches.  A tile
     costs its beam count plus one; the rate is measured as the render goes, not on the
     first slice, which also builds the kernel for its work-group size.  ``spans``: the
-    runs of tiles to launch (default: all of them)."""
+    runs of tiles to launch (default: all of them).  ``cancel`` (``is_set()``): checked
+    before each slice, slices of SLICE_CANCEL_S, RenderCancelled once it is set."""
     import pyopencl as cl
     spans = [range(len(offsets) - 1)] if spans is None else spans
     cost = np.cumsum(np.diff(offsets).astype(np.float64) + 1.0)
     min_tiles = 4 * max(1, int(ctx.devices[0].max_compute_units))
+    slice_s = SLICE_S if cancel is None else SLICE_CANCEL_S
     rate = 0.0
     launched = 0
     with Progress(sum(len(s) for s in spans), progress) as bar:
         for span in spans:
             done = span.start
             while done < span.stop:
+                if cancel is not None and cancel.is_set():
+                    queue.finish()
+                    raise RenderCancelled()
                 before = cost[done - 1] if done else 0.0
-                end = int(np.searchsorted(cost, before + rate * SLICE_S, side="right"))
+                end = int(np.searchsorted(cost, before + rate * slice_s, side="right"))
                 end = min(span.stop, max(end, done + (min_tiles if rate else
                                                       max(min_tiles, 64))))
                 kern.set_arg(4, np.int32(done))
