@@ -102,7 +102,7 @@ def test_check_info_compile(tmp_path: Path) -> None:
     r = run(["compile", str(src), "-o", str(out), "--param", "k=3"])
     assert r.returncode == 0, r.stderr
     cl = out.read_text()
-    assert "__kernel void bsl_render" in cl and "// s.bsl:4" in cl
+    assert "__kernel void bsl_render" in cl and "/* s.bsl:4 */" in cl  # marks in the body macro
     r = run(["compile", str(src), "-E", "opt-ir", "--param", "k=3"])
     assert "-3.0" in r.stdout or "(-3.0" in r.stdout, r.stdout
 

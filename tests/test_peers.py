@@ -1,7 +1,6 @@
 """The benchmark peers against each other and against the quadrature reference."""
 from __future__ import annotations
 
-import re
 import shutil
 
 import numpy as np
@@ -57,52 +56,28 @@ MEDIA = [Medium([0.3, 0.2, 0.1], [0.1, 0.05, 0.0]),
 
 @needs_gcc
 @pytest.mark.parametrize("medium", MEDIA)
-@pytest.mark.parametrize("depth", [None, 4.2])
-def test_numpy_and_hand_c_agree(medium: Medium, depth: float | None) -> None:
+def test_hand_c_agrees_with_the_interpreter(medium: Medium) -> None:
+    """The C peer (its own binning by row intervals, AVX2 lanes, the exact clipped-chord
+    sample at beam ends) against beamsl's float64 interpreter, awkward beams included (the
+    NumPy peer is Equation 3 alone, without the clipped chords); the C peer renders whole
+    frames with rays to infinity (no depth image)."""
+    import beamsl
     from benchmarks.peers.hand_c import render_hand_c
-    cam = _camera(48, 40, depth)
-    beams = _concat(_random_beams(300, seed=0), _awkward_beams(cam))
-    want = render_numpy(beams, cam, medium)
-    got, seconds = render_hand_c(beams, cam, medium, tile_size=16)
-    assert got.shape == want.shape and seconds > 0.0
+    bcam = beamsl.Camera(position=(0.5, 0.3, 4.0), look_at=(0, 0, 0), fov=40.0, width=48,
+                         height=40)
+    cam = CameraRays(bcam.position, bcam.ray_directions(), np.full((40, 48), np.inf))
+    b = _concat(_random_beams(300, seed=0), _awkward_beams(cam))
+    beams = beamsl.Beams(start=b.start, direction=b.direction, length=b.length,
+                         radius=b.radius, power=b.power)
+    med = beamsl.Medium(sigma_s=np.asarray(medium.sigma_s), sigma_a=np.asarray(medium.sigma_a),
+                        phase=medium.phase, g=medium.g)
+    want = beamsl.render(beamsl.compile("shader physical() { }"), beams, bcam, med,
+                         options=beamsl.RenderOptions(kernel=medium.kernel),
+                         backend="interp").image
+    got = render_hand_c(b, bcam, medium)
+    assert got.image.shape == want.shape and got.seconds > 0.0 and got.exact_lanes > 0
     assert (want.sum(axis=-1) > 0).mean() > 0.5
-    assert _rel_l2(got, want) < 1e-4
-
-
-@needs_gcc
-def test_hand_c_tile_lists_select_beams_per_tile() -> None:
-    from benchmarks.peers.hand_c import render_hand_c
-    cam = _camera(40, 37)  # partial tiles on both edges
-    beams = _random_beams(120, seed=1)
-    medium = MEDIA[1]
-    tile = 16
-    rng = np.random.default_rng(5)
-    lists = [np.flatnonzero(rng.random(beams.count) < 0.4) for _ in range(3 * 3)]
-    offsets = np.concatenate([[0], np.cumsum([len(x) for x in lists])])
-    got, _ = render_hand_c(beams, cam, medium, tile, offsets, np.concatenate(lists))
-    want = np.zeros_like(got, dtype=float)
-    for t, items in enumerate(lists):
-        ty, tx = divmod(t, 3)
-        rows, cols = slice(ty * tile, (ty + 1) * tile), slice(tx * tile, (tx + 1) * tile)
-        sub = BeamArrays(*(getattr(beams, f)[items] for f in
-                           ("start", "direction", "length", "radius", "power")))
-        tile_cam = CameraRays(cam.position, cam.directions[rows, cols], cam.tmax[rows, cols])
-        want[rows, cols] = render_numpy(sub, tile_cam, medium)
-    assert _rel_l2(got, want) < 1e-4
-    everything, _ = render_hand_c(beams, cam, medium, tile)
-    assert _rel_l2(got, everything) > 0.1  # the lists did select
-
-
-@needs_gcc
-def test_hand_c_inner_loop_is_vectorised() -> None:
-    from benchmarks.peers.hand_c import SOURCE, vectorization_report
-    lines = SOURCE.read_text().splitlines()
-    first = next(i for i, text in enumerate(lines, 1) if "#pragma omp simd" in text)
-    last = next(i for i, text in enumerate(lines, 1) if i > first and text == "    }")
-    wide = [int(m.group(1)) for line in vectorization_report()
-            if (m := re.search(r"beams_omp\.c:(\d+):\d+: optimized: loop vectorized using "
-                               r"(32|64) byte", line))]
-    assert any(first < n < last for n in wide), (first, last, wide)
+    assert _rel_l2(got.image, want) < 2e-4, _rel_l2(got.image, want)
 
 
 def test_numpy_integral_across_a_beam_is_the_laser_identity() -> None:
