@@ -346,6 +346,47 @@ static inline void eval8(const BeamV *b, const MedV *md, __m256 ax, __m256 ay, _
     *cg = _mm256_mul_ps(_mm256_mul_ps(w, b->kg), exp8(_mm256_mul_ps(md->st1, dist)));
     *cb = _mm256_mul_ps(_mm256_mul_ps(w, b->kb), exp8(_mm256_mul_ps(md->st2, dist)));
 }
+
+/* The first n (<= LANES) queued rays against one beam: the common sample, then the exact
+ * sample for the lanes that need it, added into the tile's rows at the rays' pixels qp. */
+static inline void eval_queue(const BeamV *bv, const MedV *mv, const Med *md, const Rec *br,
+                              __m256 iota, const float *qx, const float *qy, const float *qz,
+                              const int *qp, int n, float *lr, float *lg, float *lb,
+                              int64_t *lanes, int64_t *hits, int64_t *exact)
+{
+    /* unused queue lanes hold stale rays: masked off by ok */
+    const __m256 ok = _mm256_cmp_ps(iota, _mm256_set1_ps((float)n), _CMP_LT_OQ);
+    __m256 cr, cg, cbv;
+    int ex, hm;
+    eval8(bv, mv, _mm256_loadu_ps(qx), _mm256_loadu_ps(qy), _mm256_loadu_ps(qz), ok,
+          &cr, &cg, &cbv, &ex, &hm);
+    *lanes += LANES;
+    *hits += __builtin_popcount(hm);
+    if (hm) {
+        float vr[LANES], vg[LANES], vb[LANES];
+        _mm256_storeu_ps(vr, cr);
+        _mm256_storeu_ps(vg, cg);
+        _mm256_storeu_ps(vb, cbv);
+        for (int l = 0; l < n; ++l) {
+            lr[qp[l]] += vr[l];
+            lg[qp[l]] += vg[l];
+            lb[qp[l]] += vb[l];
+        }
+    }
+    while (ex) {
+        const int l = __builtin_ctz(ex);
+        ex &= ex - 1;
+        float rgb[3] = {0, 0, 0};
+        ++*exact;
+        if (exact_lane(br, qx[l], qy[l], qz[l], md, rgb)) {
+            ++*hits;
+            lr[qp[l]] += rgb[0];
+            lg[qp[l]] += rgb[1];
+            lb[qp[l]] += rgb[2];
+        }
+    }
+}
+
 #endif
 
 /* ------------------------------------------------------------- screen geometry ---- */
@@ -726,38 +767,8 @@ int beams_render(int width, int height, const double *cam, const float *beams,
                         nq += n;
                     }
                     while (nq >= LANES) {
-                        /* unused queue lanes hold stale rays: masked off by ok */
-                        const __m256 ok = _mm256_cmp_ps(iota, _mm256_set1_ps((float)nq),
-                                                        _CMP_LT_OQ);
-                        __m256 cr, cg, cbv;
-                        int ex, hm;
-                        eval8(&bv, &mv, _mm256_loadu_ps(qx), _mm256_loadu_ps(qy),
-                              _mm256_loadu_ps(qz), ok, &cr, &cg, &cbv, &ex, &hm);
-                        lanes += LANES;
-                        hits += __builtin_popcount(hm);
-                        if (hm) {
-                            float vr[LANES], vg[LANES], vb[LANES];
-                            _mm256_storeu_ps(vr, cr);
-                            _mm256_storeu_ps(vg, cg);
-                            _mm256_storeu_ps(vb, cbv);
-                            for (int l = 0; l < LANES; ++l) {
-                                lr[qp[l]] += vr[l];
-                                lg[qp[l]] += vg[l];
-                                lb[qp[l]] += vb[l];
-                            }
-                        }
-                        while (ex) {
-                            const int l = __builtin_ctz(ex);
-                            ex &= ex - 1;
-                            float rgb[3] = {0, 0, 0};
-                            ++exact;
-                            if (exact_lane(br, qx[l], qy[l], qz[l], &md, rgb)) {
-                                ++hits;
-                                lr[qp[l]] += rgb[0];
-                                lg[qp[l]] += rgb[1];
-                                lb[qp[l]] += rgb[2];
-                            }
-                        }
+                        eval_queue(&bv, &mv, &md, br, iota, qx, qy, qz, qp, LANES, lr, lg, lb,
+                                   &lanes, &hits, &exact);
                         _mm256_storeu_ps(qx, _mm256_loadu_ps(qx + LANES));
                         _mm256_storeu_ps(qy, _mm256_loadu_ps(qy + LANES));
                         _mm256_storeu_ps(qz, _mm256_loadu_ps(qz + LANES));
@@ -766,36 +777,9 @@ int beams_render(int width, int height, const double *cam, const float *beams,
                         nq -= LANES;
                     }
                 }
-                if (nq > 0) {  /* the last rows were long spans: flush what is queued */
-                    const __m256 ok = _mm256_cmp_ps(iota, _mm256_set1_ps((float)nq), _CMP_LT_OQ);
-                    __m256 cr, cg, cbv;
-                    int ex, hm;
-                    eval8(&bv, &mv, _mm256_loadu_ps(qx), _mm256_loadu_ps(qy),
-                          _mm256_loadu_ps(qz), ok, &cr, &cg, &cbv, &ex, &hm);
-                    lanes += LANES;
-                    hits += __builtin_popcount(hm);
-                    float vr[LANES], vg[LANES], vb[LANES];
-                    _mm256_storeu_ps(vr, cr);
-                    _mm256_storeu_ps(vg, cg);
-                    _mm256_storeu_ps(vb, cbv);
-                    for (int l = 0; l < nq; ++l) {
-                        lr[qp[l]] += vr[l];
-                        lg[qp[l]] += vg[l];
-                        lb[qp[l]] += vb[l];
-                    }
-                    while (ex) {
-                        const int l = __builtin_ctz(ex);
-                        ex &= ex - 1;
-                        float rgb[3] = {0, 0, 0};
-                        ++exact;
-                        if (exact_lane(br, qx[l], qy[l], qz[l], &md, rgb)) {
-                            ++hits;
-                            lr[qp[l]] += rgb[0];
-                            lg[qp[l]] += rgb[1];
-                            lb[qp[l]] += rgb[2];
-                        }
-                    }
-                }
+                if (nq > 0)  /* the last rows were long spans: flush what is queued */
+                    eval_queue(&bv, &mv, &md, br, iota, qx, qy, qz, qp, nq, lr, lg, lb,
+                               &lanes, &hits, &exact);
 #else
                 for (int i = 0; i <= yb - ya; ++i)
                     for (int x = lo[i]; x <= hi[i]; ++x) {
