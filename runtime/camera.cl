@@ -17,7 +17,7 @@ BslDir bsl_camera_ray(float fx, float fy, float fz, float rx, float ry, float rz
     vfloat dx = fx + x * rx + y * tx;
     vfloat dy = fy + x * ry + y * ty;
     vfloat dz = fz + x * rz + y * tz;
-    vfloat inv = rsqrt(dx * dx + dy * dy + dz * dz);
+    vfloat inv = BSL_VRSQRT_NR(dx * dx + dy * dy + dz * dz);
     BslDir d;
     d.x = dx * inv;
     d.y = dy * inv;

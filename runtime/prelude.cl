@@ -197,10 +197,32 @@ inline __attribute__((always_inline)) vfloat bsl_rsqrt_nr16(vfloat x)
 #endif
 #define BSL_FORCE_INLINE inline __attribute__((always_inline))
 #define BSL_POLY_EXP 1
+/* scalar rounding for the tile set-up's intervals: LLVM's intrinsics, not library calls */
+#define BSL_SCEIL(x) __builtin_ceilf(x)
+#define BSL_SFLOOR(x) __builtin_floorf(x)
+/* a vector at any float's address in local memory (vloadn/vstoren are calls on PoCL) */
+typedef vfloat bsl_vfloat_u __attribute__((aligned(4)));
+#define BSL_VLOAD_LOCAL(p) (*(__local const bsl_vfloat_u*)(p))
+#define BSL_VSTORE_LOCAL(x, p) (*(__local bsl_vfloat_u*)(p) = (x))
 #else
+#define BSL_VLOAD_LOCAL(p) BSL_VLOAD(p)
+#define BSL_VSTORE_LOCAL(x, p) BSL_VSTORE(x, p)
+#define BSL_SCEIL(x) ceil(x)
+#define BSL_SFLOOR(x) floor(x)
 #define BSL_VSQRT(x) sqrt(x)
 #define BSL_VRSQRT(x) rsqrt(x)
 #define BSL_VRSQRT_NR(x) rsqrt(x)
 #define BSL_SSQRT(x) sqrt(x)
 #define BSL_FORCE_INLINE inline
+#endif
+/* float lanes to int lanes toward zero and back, for values that fit (no library call) */
+#if BSL_LANES == 1
+#define BSL_VTRUNC(x) ((int)(x))
+#define BSL_VITOF(x) ((float)(x))
+#elif defined(__clang__)
+#define BSL_VTRUNC(x) __builtin_convertvector((x), vint)
+#define BSL_VITOF(x) __builtin_convertvector((x), vfloat)
+#else
+#define BSL_VTRUNC(x) BSL_CONVERT_VINT(x)
+#define BSL_VITOF(x) BSL_CONVERT_VFLOAT(x)
 #endif

@@ -52,6 +52,18 @@ BLOCKS = {1: (1, 1), 4: (2, 2), 8: (4, 2), 16: (4, 4)}
 # "host": binning computes them (binning.Bins.tile_masks), which costs more than it saves;
 # "off": the per-block wedge test.
 BLOCK_MASKS = "device"
+# How a tile's pixels meet its beams (docs/kernel.md, "Layouts"): "blocks": a work-group
+# per tile, each work-item shades a fixed block of pixels against every beam that may hit
+# it (GPUs); "spans": one work-item per tile walks its beams and, per beam, queues the
+# pixels of each row's exact wedge interval, shading full vectors of them (CPUs, where a
+# thin beam would leave most of a block's lanes idle)
+LAYOUTS = ("blocks", "spans")
+
+
+def spans_local_bytes(tile: int, lanes: int) -> int:
+    """Local memory a "spans" work-group holds: the tile's sums, totals and rays (11
+    planes of tile^2 floats, padded by ``lanes`` either side)."""
+    return 11 * (tile * tile + 2 * lanes) * 4
 
 
 @dataclass
@@ -69,6 +81,7 @@ class KernelSource:
     # reads a block mask per tile list entry (binning.Bins.tile_masks for ``block``)
     # instead of running the wedge test on each block
     block_masks: bool = False
+    layout: str = "blocks"
 
     @property
     def block(self) -> tuple[int, int]:
@@ -76,7 +89,7 @@ class KernelSource:
 
     @property
     def items_per_tile(self) -> int:
-        return self.tile * self.tile // self.lanes
+        return 1 if self.layout == "spans" else self.tile * self.tile // self.lanes
 
 
 @dataclass
@@ -131,15 +144,20 @@ def beam_record(attributes: list[str], attr_types: dict[str, Type], pre: list[A.
 
 def kernel_source(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lanes: int = 16,
              tile: int = 32, all_pairs: bool = False, debug_nan: bool = False,
-             kernel_model: int = 1, hoist: bool = False) -> KernelSource:
+             kernel_model: int = 1, hoist: bool = False, layout: str = "blocks"
+             ) -> KernelSource:
     """OpenCL C source for ``body`` (optimised, inlined) inside the beam loop; with
     ``hoist``, its per-beam declarations (``optimise.hoist_per_beam``) run once per beam in
-    the ``bsl_beam_prepass`` kernel, which stores them in the beam records."""
+    the ``bsl_beam_prepass`` kernel, which stores them in the beam records.  ``layout``:
+    one of LAYOUTS; "spans" needs tile lists and takes no NaN report."""
     if kind.runner != "render":
         raise ValueError(f"a '{kind.name}' shader runs as '{kind.runner}', not in the render "
                          "kernel")
     if tile % lanes:
         raise ValueError("tile size must be a multiple of the lane count")
+    if layout not in LAYOUTS or (layout == "spans" and (all_pairs or debug_nan)):
+        raise ValueError(f"no '{layout}' kernel with all_pairs={all_pairs}, "
+                         f"debug_nan={debug_nan}")
     rates = value_rates(body)
     gen = CodeGen(body, shader, kind, rates, RENDER_GLOBALS)
     pre, rest = hoist_per_beam(body, rates) if hoist else ([], body)
@@ -155,12 +173,19 @@ def kernel_source(body: A.Block, shader: A.ShaderDecl, kind: ShaderKind, *, lane
     attr_types = {p.name: p.symbol.type for p in shader.params
                   if p.is_attribute and p.symbol is not None}
     record = beam_record(iface.attributes, attr_types, pre, gen)
-    src = _render_kernel(shader, kind, body_src, iface, record, lanes=lanes, tile=tile,
-                         all_pairs=all_pairs, debug_nan=debug_nan, kernel_model=kernel_model)
+    if layout == "spans":
+        src = _render_kernel_spans(shader, kind, body_src, iface, record, lanes=lanes,
+                                   tile=tile, kernel_model=kernel_model)
+    else:
+        src = _render_kernel(shader, kind, body_src, iface, record, lanes=lanes, tile=tile,
+                             all_pairs=all_pairs, debug_nan=debug_nan,
+                             kernel_model=kernel_model)
     prepass = _prepass_kernel(record, _shader_params(iface), "\n".join(pre_lines)) if pre else ""
     return KernelSource(src + prepass, body_src, iface, lanes, tile, record.stride,
                         record.attribute_rows, prepass=bool(pre),
-                        block_masks=uses_block_masks(lanes, tile, all_pairs))
+                        block_masks=layout == "blocks" and uses_block_masks(lanes, tile,
+                                                                             all_pairs),
+                        layout=layout)
 
 
 def uses_block_masks(lanes: int, tile: int, all_pairs: bool) -> bool:
@@ -389,8 +414,26 @@ def _macro(name: str, text: str) -> str:
     return f"#define {name} \\\n" + " \\\n".join(lines)
 
 
+# how a block's lanes add a sample: into partial sums that join the totals every ACC_BLOCK
+# samples; a span's lanes (distinct pixels of one beam) into the span's sums
+_BLOCK_SUM = f"""
+        acc_r += select(VF(0.0f), c_r, s.hit);
+        acc_g += select(VF(0.0f), c_g, s.hit);
+        acc_b += select(VF(0.0f), c_b, s.hit);
+        if (++pending == {ACC_BLOCK}) {{
+            tot_r += acc_r; tot_g += acc_g; tot_b += acc_b;
+            acc_r = VF(0.0f); acc_g = VF(0.0f); acc_b = VF(0.0f);
+            pending = 0;
+        }}"""
+_SPAN_SUM = """
+        beam_hit = 1;
+        q_r = select(VF(0.0f), c_r, s.hit);
+        q_g = select(VF(0.0f), c_g, s.hit);
+        q_b = select(VF(0.0f), c_b, s.hit);"""
+
+
 def _shade(kind: ShaderKind, body_src: str, contrib: list[str], nan_check: str,
-           name: str) -> str:
+           name: str, tail: str = _BLOCK_SUM) -> str:
     """One sample's shading and its sum into the lanes' totals: the shader body between the
     sample's values and the kind's result (a macro the kernel expands once per sample
     path, so each path's constants, such as the fast path's chord = 0, fold into its
@@ -404,49 +447,37 @@ def _shade(kind: ShaderKind, body_src: str, contrib: list[str], nan_check: str,
         const vfloat c_r = {contrib[0]};
         const vfloat c_g = {contrib[1]};
         const vfloat c_b = {contrib[2]};{nan_check}
-        acc_r += select(VF(0.0f), c_r, s.hit);
-        acc_g += select(VF(0.0f), c_g, s.hit);
-        acc_b += select(VF(0.0f), c_b, s.hit);
-        if (++pending == {ACC_BLOCK}) {{
-            tot_r += acc_r; tot_g += acc_g; tot_b += acc_b;
-            acc_r = VF(0.0f); acc_g = VF(0.0f); acc_b = VF(0.0f);
-            pending = 0;
-        }}"""
+{tail}"""
 
 
-def _render_kernel(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
-                   iface: KernelInterface, record: BeamRecord, *, lanes: int, tile: int,
-                   all_pairs: bool, debug_nan: bool, kernel_model: int) -> str:
-    """``bsl_render``: each work-item shades a block of pixels against its tile's beams,
-    the shader body between the beam's values and the kind's result."""
+def _kernel_head(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
+                 iface: KernelInterface, record: BeamRecord, *, lanes: int, tile: int,
+                 nan_check: str, tail: str) -> str:
+    """The defines, runtime and sample-shading macro both layouts start with."""
     runtime = "\n".join(read_runtime(f) for f in iface.runtime_files[1:])
     bw, bh = BLOCKS[lanes]
     name = c_comment_text(shader.name)
-    stride, args = record.stride, _shader_params(iface)
-    if BLOCK_MASKS != "off" and _masks_fit(lanes, tile, all_pairs):
-        loop_head, wedge = _batch_loop_head_masks(BLOCK_MASKS == "device"), ""
-    else:
-        loop_head, wedge = _batch_loop_head(all_pairs), _wedge_test(all_pairs)
-    loads = _indented(_beam_loads(), 2)
-    beam_values = _indented(record.attribute_loads() + record.hoisted_loads(), 2)
     contrib = _result(kind, shader.outputs_written)
-    nan_check = _nan_check(debug_nan)
-    shade = _macro("BSL_SHADE", _shade(kind, body_src, contrib, nan_check, name))
-    nan_param = ",\n    __global int* nan_report" if debug_nan else ""
+    shade = _macro("BSL_SHADE", _shade(kind, body_src, contrib, nan_check, name, tail))
     return f"""/* Generated by beamsl from shader '{name}' ({c_comment_text(shader.span.file)}). */
 #define BSL_LANES {lanes}
 #define BSL_TILE {tile}
 #define BSL_BLOCK_W {bw}
 #define BSL_BLOCK_H {bh}
-#define BSL_BEAM_STRIDE {stride}
+#define BSL_BEAM_STRIDE {record.stride}
 #define BSL_BATCH {tile * tile // lanes}
 {read_runtime("prelude.cl")}
 {runtime}
 
 /* one sample's shading, used by both sample paths */
 {shade}
+"""
 
-__kernel void bsl_render(
+
+def _kernel_params(iface: KernelInterface, debug_nan: bool) -> str:
+    """``bsl_render``'s parameters (the same in both layouts: the host binds them once)."""
+    nan_param = ",\n    __global int* nan_report" if debug_nan else ""
+    return f"""__kernel void bsl_render(
     __global float* restrict out, const int width, const int height, const int tiles_x,
     const int tile_base,
     __global const int* restrict tile_offsets, __global const int* restrict tile_items,
@@ -459,7 +490,261 @@ __kernel void bsl_render(
     const float rz, const float ux, const float uy, const float uz,
     const float tan_half_fov, const float aspect, const int has_box, const float box_x0,
     const float box_y0, const float box_z0, const float box_x1, const float box_y1,
-    const float box_z1{args}{nan_param})
+    const float box_z1{_shader_params(iface)}{nan_param})"""
+
+
+def _sample_paths(kernel_model: int) -> str:
+    """A beam's sample for the lanes' rays, shaded: the fast path where binning marked the
+    pair, the exact path for the rest (and where a fast lane's chord ends past tmax)."""
+    return f"""int exact = b_item >= 0;
+        if (!exact) {{
+            int deep;
+            const BslSample s = bsl_beam_sample_fast(ax, ay, az, tmax, bb, &deep);
+            exact = deep;
+            if (!deep && BSL_ANY(s.hit)) {{
+                BSL_SHADE
+            }}
+        }}
+        if (exact) {{
+            const BslSample s = bsl_beam_sample_prepared_k(ax, ay, az, tmax, bb, {kernel_model});
+            if (BSL_ANY(s.hit)) {{
+                BSL_SHADE
+            }}
+        }}"""
+
+
+def _beam_setup(record: BeamRecord) -> str:
+    loads = _indented(_beam_loads(), 2)
+    beam_values = _indented(record.attribute_loads() + record.hoisted_loads(), 2)
+    return f"""{loads}
+        const int b_id = beam_ids[b];
+        const BslBeam bb = bsl_beam_record(b_dx, b_dy, b_dz, b_len, b_r, b_ir, b_mx, b_my, b_mz,
+                                           b_ml, b_dw);
+{beam_values}"""
+
+
+def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
+                         iface: KernelInterface, record: BeamRecord, *, lanes: int,
+                         tile: int, kernel_model: int) -> str:
+    """``bsl_render`` in the "spans" layout: one work-item per tile.  Per beam of the
+    tile's list, each pixel row's interval of columns whose centre rays may lie in the
+    beam's wedge |n.q| <= s |q| (|q| bounded over the tile, as the device masks do) is
+    queued, and every BSL_LANES queued pixels are shaded together, so lanes follow the
+    pixels a beam may hit, not the blocks it crosses.  The tile's sums live in local
+    memory; a pixel adds its beams in list order, in partial sums that join its total
+    every ACC_BLOCK beams."""
+    head = _kernel_head(shader, kind, body_src, iface, record, lanes=lanes, tile=tile,
+                        nan_check="", tail=_SPAN_SUM)
+    return f"""{head}
+#define BSL_ACC_PLANE (BSL_TILE * BSL_TILE + 2 * BSL_LANES)
+{_kernel_params(iface, False)}
+{{
+    const int tile = tile_base + get_global_id(0);
+    const int tx0 = (tile % tiles_x) * BSL_TILE, ty0 = (tile / tiles_x) * BSL_TILE;
+    const int tw = min(BSL_TILE, width - tx0), th = min(BSL_TILE, height - ty0);
+    /* per channel, the tile's pixels (row-major) between BSL_LANES of padding either
+       side, so that a run's vector add may reach past the tile's first or last pixel */
+    __local float acc[3 * BSL_ACC_PLANE];
+    __local float tot[3 * BSL_ACC_PLANE];
+    for (int i = 0; i < 3 * BSL_ACC_PLANE; ++i) {{
+        acc[i] = 0.0f;
+        tot[i] = 0.0f;
+    }}
+    const float ka = tan_half_fov * aspect;
+    /* the ray through pixel (x, y) is q = f + X r + Y u, X = (2 (x + 0.5) / width - 1) ka */
+    const float col_x0 = (2.0f * ((float)tx0 + 0.5f) / width - 1.0f) * ka;
+    const float col_dx = 2.0f / width * ka;
+    const float qx = fmax(fabs(col_x0), fabs(col_x0 + (float)(tw - 1) * col_dx));
+    const float qy = fmax(fabs((1.0f - 2.0f * ((float)ty0 + 0.5f) / height) * tan_half_fov),
+                          fabs((1.0f - 2.0f * ((float)(ty0 + th) - 0.5f) / height)
+                               * tan_half_fov));
+    const float tile_q = sqrt(1.0f + qx * qx + qy * qy) * 1.00001f;
+    /* the tile's rays, once: direction, medium entry and end, a plane each, laid out as
+       the sums are */
+    __local float rays[5 * BSL_ACC_PLANE];
+    for (int y = 0; y < BSL_TILE; ++y)
+        for (int c = 0; c < BSL_TILE; c += BSL_LANES) {{
+            const vfloat pxv = BSL_IOTA + (float)(tx0 + c);
+            const BslDir ray = bsl_camera_ray(fx, fy, fz, rx, ry, rz, ux, uy, uz,
+                                              tan_half_fov, aspect, (float)width,
+                                              (float)height, pxv, VF((float)(ty0 + y)));
+            vfloat tm = VF(INFINITY);
+            if (has_depth) {{
+                float* t = (float*)&tm;
+                for (int l = 0; l < BSL_LANES; ++l)
+                    t[l] = depth_tmax[min(ty0 + y, height - 1) * width
+                                      + min(tx0 + c + l, width - 1)];
+            }}
+            __local float* dst = rays + BSL_LANES + y * BSL_TILE + c;
+            BSL_VSTORE_LOCAL(ray.x, dst);
+            BSL_VSTORE_LOCAL(ray.y, dst + BSL_ACC_PLANE);
+            BSL_VSTORE_LOCAL(ray.z, dst + 2 * BSL_ACC_PLANE);
+            BSL_VSTORE_LOCAL(has_box ? bsl_box_entry(ray, box_x0, box_y0, box_z0, box_x1,
+                                                     box_y1, box_z1) : VF(0.0f),
+                             dst + 3 * BSL_ACC_PLANE);
+            BSL_VSTORE_LOCAL(tm, dst + 4 * BSL_ACC_PLANE);
+        }}
+    /* the queue's runs: first lane, length, and pixel index of the first lane */
+    int run_l[BSL_LANES], run_n[BSL_LANES], run_i[BSL_LANES];
+    vint rows_c0[BSL_TILE / BSL_LANES], rows_c1[BSL_TILE / BSL_LANES];
+    const int* row_c0 = (const int*)rows_c0;
+    const int* row_c1 = (const int*)rows_c1;
+    /* the ray through the tile's row y has Y = row_y0 + y row_dy */
+    const float row_y0 = (1.0f - 2.0f * ((float)ty0 + 0.5f) / height) * tan_half_fov;
+    const float row_dy = -2.0f / height * tan_half_fov;
+    const int k_begin = tile_offsets[tile], k_end = tile_offsets[tile + 1];
+    int pending = 0;
+    for (int k = k_begin; k < k_end; ++k) {{
+        const int b_item = tile_items[k];
+        const int b = b_item & 0x7fffffff;
+        __global const float* wv = beams + b * BSL_BEAM_STRIDE;
+        /* per row, the columns c with |l0 + y ly + c lx| <= thr (docs/kernel.md), widened
+           by a fiftieth of a pixel against float32 rounding; rows past the tile's last
+           are empty */
+        vint any_row = VI(0);
+        if (wv[3] < 1.0f) {{
+            const float nf = wv[0] * fx + wv[1] * fy + wv[2] * fz;
+            const float nr = wv[0] * rx + wv[1] * ry + wv[2] * rz;
+            const float nu = wv[0] * ux + wv[1] * uy + wv[2] * uz;
+            const float thr = wv[3] * tile_q * 1.0001f + 1e-5f;
+            const float lx = nr * col_dx;
+            const float sg = lx < 0.0f ? -1.0f : 1.0f;
+            const float ilx = 1.0f / fmax(fabs(lx), 1e-30f);
+            const float l00 = (nf + nr * col_x0 + nu * row_y0) * sg, ly = nu * row_dy * sg;
+            for (int j = 0; j < BSL_TILE / BSL_LANES; ++j) {{
+                const vfloat yy = BSL_IOTA + (float)(j * BSL_LANES);
+                const vfloat l0 = l00 + yy * ly;
+                const vfloat a = clamp((-thr - l0) * ilx - 0.02f, 0.0f, (float)tw);
+                const vfloat e = clamp((thr - l0) * ilx + 1.02f, 0.0f, (float)tw);
+                const vint ta = BSL_VTRUNC(a);
+                /* ceil(a) and floor(e) for a, e >= 0 */
+                const vint c0 = select(ta, ta + VI(1), BSL_VITOF(ta) < a);
+                const vint c1 = select(c0, BSL_VTRUNC(e), yy < (float)th);
+                rows_c0[j] = c0;
+                rows_c1[j] = select(c0, c1, c1 > c0);
+                any_row |= c1 > c0;
+            }}
+        }} else {{
+            for (int j = 0; j < BSL_TILE / BSL_LANES; ++j) {{
+                const vfloat yy = BSL_IOTA + (float)(j * BSL_LANES);
+                rows_c0[j] = VI(0);
+                rows_c1[j] = select(VI(0), VI(tw), yy < (float)th);
+            }}
+            any_row = VI(-1);
+        }}
+        if (!BSL_ANY(any_row)) continue;
+        const int row_first = 0, row_last = th - 1;
+{_beam_setup(record)}
+        int beam_hit = 0;
+        int y = row_first, c = row_c0[row_first];
+        while (y <= row_last) {{
+            /* fill the queue a row's run at a time */
+            int nq = 0, runs = 0;
+            while (nq < BSL_LANES && y <= row_last) {{
+                const int left = row_c1[y] - c;
+                const int take = left < BSL_LANES - nq ? left : BSL_LANES - nq;
+                if (take > 0) {{
+                    run_l[runs] = nq;
+                    run_n[runs] = take;
+                    run_i[runs] = BSL_LANES + y * BSL_TILE + c;
+                    ++runs;
+                    nq += take;
+                    c += take;
+                }}
+                if (c >= row_c1[y] && ++y <= row_last)
+                    c = row_c0[y];
+            }}
+            /* the queued pixels' rays; lanes past the queue's end look forward and end
+               before the eye: no sample */
+            vfloat ax = VF(fx), ay = VF(fy), az = VF(fz), m_entry = VF(0.0f),
+                   tmax = VF(-1.0f);
+            for (int j = 0; j < runs; ++j) {{
+                const int l0 = run_l[j], n = run_n[j], o = run_i[j];
+                if (n >= 4) {{
+                    const vint in = (BSL_IOTA >= (float)l0) & (BSL_IOTA < (float)(l0 + n));
+                    __local const float* src = rays + o - l0;
+                    ax = select(ax, BSL_VLOAD_LOCAL(src), in);
+                    ay = select(ay, BSL_VLOAD_LOCAL(src + BSL_ACC_PLANE), in);
+                    az = select(az, BSL_VLOAD_LOCAL(src + 2 * BSL_ACC_PLANE), in);
+                    m_entry = select(m_entry, BSL_VLOAD_LOCAL(src + 3 * BSL_ACC_PLANE), in);
+                    tmax = select(tmax, BSL_VLOAD_LOCAL(src + 4 * BSL_ACC_PLANE), in);
+                }} else {{
+                    float* pa = (float*)&ax;
+                    float* pb = (float*)&ay;
+                    float* pc = (float*)&az;
+                    float* pd = (float*)&m_entry;
+                    float* pe = (float*)&tmax;
+                    for (int l = l0; l < l0 + n; ++l) {{
+                        const int i = o + l - l0;
+                        pa[l] = rays[i];
+                        pb[l] = rays[i + BSL_ACC_PLANE];
+                        pc[l] = rays[i + 2 * BSL_ACC_PLANE];
+                        pd[l] = rays[i + 3 * BSL_ACC_PLANE];
+                        pe[l] = rays[i + 4 * BSL_ACC_PLANE];
+                    }}
+                }}
+            }}
+            vfloat q_r = VF(0.0f), q_g = VF(0.0f), q_b = VF(0.0f);
+        {_sample_paths(kernel_model)}
+            const float* lr = (const float*)&q_r;
+            const float* lg = (const float*)&q_g;
+            const float* lb = (const float*)&q_b;
+            for (int j = 0; j < runs; ++j) {{
+                const int l0 = run_l[j], n = run_n[j], o = run_i[j];
+                if (n >= 4) {{
+                    /* the run's lanes line up with its pixels: lanes l0 .. l0 + n - 1 */
+                    const vint in = (BSL_IOTA >= (float)l0) & (BSL_IOTA < (float)(l0 + n));
+                    __local float* pr = acc + o - l0;
+                    BSL_VSTORE_LOCAL(BSL_VLOAD_LOCAL(pr) + select(VF(0.0f), q_r, in), pr);
+                    pr += BSL_ACC_PLANE;
+                    BSL_VSTORE_LOCAL(BSL_VLOAD_LOCAL(pr) + select(VF(0.0f), q_g, in), pr);
+                    pr += BSL_ACC_PLANE;
+                    BSL_VSTORE_LOCAL(BSL_VLOAD_LOCAL(pr) + select(VF(0.0f), q_b, in), pr);
+                }} else {{
+                    for (int l = l0; l < l0 + n; ++l) {{
+                        const int i = o + l - l0;
+                        acc[i] += lr[l];
+                        acc[i + BSL_ACC_PLANE] += lg[l];
+                        acc[i + 2 * BSL_ACC_PLANE] += lb[l];
+                    }}
+                }}
+            }}
+        }}
+        /* only beams with a hit count, so that a crop's tiles (whose lists may hold other
+           beams that miss) fold their sums where the frame's do */
+        if (beam_hit && ++pending == {ACC_BLOCK}) {{
+            for (int i = 0; i < 3 * BSL_ACC_PLANE; ++i) {{
+                tot[i] += acc[i];
+                acc[i] = 0.0f;
+            }}
+            pending = 0;
+        }}
+    }}
+    for (int y = 0; y < th; ++y)
+        for (int c = 0; c < tw; ++c) {{
+            const int i = BSL_LANES + y * BSL_TILE + c;
+            const int o = ((ty0 + y) * width + tx0 + c) * 3;
+            out[o] = tot[i] + acc[i];
+            out[o + 1] = tot[i + BSL_ACC_PLANE] + acc[i + BSL_ACC_PLANE];
+            out[o + 2] = tot[i + 2 * BSL_ACC_PLANE] + acc[i + 2 * BSL_ACC_PLANE];
+        }}
+}}
+"""
+
+
+def _render_kernel(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
+                   iface: KernelInterface, record: BeamRecord, *, lanes: int, tile: int,
+                   all_pairs: bool, debug_nan: bool, kernel_model: int) -> str:
+    """``bsl_render``: each work-item shades a block of pixels against its tile's beams,
+    the shader body between the beam's values and the kind's result."""
+    if BLOCK_MASKS != "off" and _masks_fit(lanes, tile, all_pairs):
+        loop_head, wedge = _batch_loop_head_masks(BLOCK_MASKS == "device"), ""
+    else:
+        loop_head, wedge = _batch_loop_head(all_pairs), _wedge_test(all_pairs)
+    head = _kernel_head(shader, kind, body_src, iface, record, lanes=lanes, tile=tile,
+                        nan_check=_nan_check(debug_nan), tail=_BLOCK_SUM)
+    return f"""{head}
+{_kernel_params(iface, debug_nan)}
 {{
     const int chunks = BSL_TILE / BSL_BLOCK_W;
     const int per_tile = BSL_TILE * BSL_TILE / BSL_LANES;
@@ -491,26 +776,8 @@ __kernel void bsl_render(
     vfloat acc_r = VF(0.0f), acc_g = VF(0.0f), acc_b = VF(0.0f);
     int pending = 0;
     {loop_head}
-{loads}
-{wedge}        const int b_id = beam_ids[b];
-        const BslBeam bb = bsl_beam_record(b_dx, b_dy, b_dz, b_len, b_r, b_ir, b_mx, b_my, b_mz,
-                                           b_ml, b_dw);
-{beam_values}
-        int exact = b_item >= 0;
-        if (!exact) {{
-            int deep;
-            const BslSample s = bsl_beam_sample_fast(ax, ay, az, tmax, bb, &deep);
-            exact = deep;
-            if (!deep && BSL_ANY(s.hit)) {{
-                BSL_SHADE
-            }}
-        }}
-        if (exact) {{
-            const BslSample s = bsl_beam_sample_prepared_k(ax, ay, az, tmax, bb, {kernel_model});
-            if (BSL_ANY(s.hit)) {{
-                BSL_SHADE
-            }}
-        }}
+{wedge}{_beam_setup(record)}
+        {_sample_paths(kernel_model)}
     }}
     }}
     if (!active) return;

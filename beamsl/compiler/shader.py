@@ -130,17 +130,20 @@ class Shader:
 
     def kernel(self, spec: Specialisation | None, *, lanes: int = 16, tile: int = 32,
                passes: tuple[str, ...] = PASSES, all_pairs: bool = False,
-               debug_nan: bool = False, kernel_model: int = 1) -> KernelSource:
+               debug_nan: bool = False, kernel_model: int = 1,
+               layout: str = "blocks") -> KernelSource:
         """Generated OpenCL for this shader under ``spec``; cached by content."""
         key = hashlib.sha256(repr((self.source_hash, _spec_key(spec), lanes, tile, passes,
-                                   all_pairs, debug_nan, kernel_model)).encode()).hexdigest()
+                                   all_pairs, debug_nan, kernel_model, layout)
+                                  ).encode()).hexdigest()
         ks = self._kernels.get(key)
         if ks is None:
             body = self.optimised_body(spec, passes + (() if "inline" in passes else
                                                        ("inline",)))
             ks = kernel_source(body, self.decl, self.result.kind, lanes=lanes, tile=tile,
                                all_pairs=all_pairs, debug_nan=debug_nan,
-                               kernel_model=kernel_model, hoist="hoist" in passes)
+                               kernel_model=kernel_model, hoist="hoist" in passes,
+                               layout=layout)
             self._kernels[key] = ks
         return ks
 

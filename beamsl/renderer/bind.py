@@ -15,7 +15,7 @@ import numpy as np
 
 from ..base.diagnostics import BeamslError
 from ..base.inputs import UNCONFINED, FileAccess
-from ..compiler.opencl_kernel import BLOCKS, KernelSource
+from ..compiler.opencl_kernel import BLOCKS, LAYOUTS, KernelSource, spans_local_bytes
 from ..compiler.optimise import PASSES, RENDER_PASSES, Specialisation
 from ..compiler.shader import Shader
 from ..lang.fold import FoldError, fold
@@ -66,6 +66,10 @@ class RenderOptions:
     # pairs binning proves unclipped take the kernel's closed-form Equation 3 sample
     # (docs/kernel.md); off: every pair takes the exact clipped-chord sample
     fast_path: bool = False  # docs/kernel.md: its binning test costs what it saves
+    # the render kernel's layout (opencl_kernel.LAYOUTS, docs/kernel.md): "auto" takes
+    # "spans" on a CPU device and "blocks" elsewhere; the unbinned baseline and
+    # ``debug_nan`` always take "blocks"
+    layout: str = "auto"
     # something with ``is_set()`` (a threading.Event): once set, the render stops between
     # kernel launches with RenderCancelled, and it launches in short slices to notice soon
     cancel: Any = field(default=None, repr=False, compare=False)
@@ -81,6 +85,9 @@ class RenderOptions:
             raise BeamslError(f"'tile' must be one of {', '.join(map(str, TILE_SIZES))}, "
                               f"got {self.tile!r}")
         self.lanes, self.tile = int(self.lanes), int(self.tile)
+        if self.layout not in ("auto",) + LAYOUTS:
+            raise BeamslError(f"'layout' must be one of auto, {', '.join(LAYOUTS)}, got "
+                              f"{self.layout!r}")
         if self.tile % self.lanes:
             raise BeamslError(f"'tile' must be a multiple of 'lanes' ({self.lanes}), "
                               f"got {self.tile}")
@@ -346,15 +353,35 @@ def check_renders(shader: Shader) -> None:
                           f"{shader.decl.span.col}")
 
 
+def kernel_layout(options: RenderOptions, cpu: bool = True,
+                  local_bytes: int = 512 << 10) -> str:
+    """The layout ``options`` render with on a device that is (``cpu``) or is not a CPU
+    and has ``local_bytes`` of local memory a work-group: "auto" takes "spans" on a CPU
+    where its tile fits."""
+    if not options.binning or options.debug_nan:
+        return "blocks"
+    need = spans_local_bytes(options.tile, options.lanes)
+    if options.layout == "auto":
+        return "spans" if cpu and need <= local_bytes else "blocks"
+    if options.layout == "spans" and need > local_bytes:
+        raise BeamslError(f"a {options.tile}x{options.tile} tile in the 'spans' layout needs "
+                          f"{need >> 10} KiB of local memory; the device has "
+                          f"{local_bytes >> 10} KiB: use a smaller tile", "render")
+    return options.layout
+
+
 def kernel_source(shader: Shader, values: Mapping[str, Any], medium: Medium,
-                  options: RenderOptions) -> KernelSource:
+                  options: RenderOptions, cpu: bool = True,
+                  local_bytes: int = 512 << 10) -> KernelSource:
     """The render kernel for these parameter values (``resolve_params``), medium and
-    options: the one the OpenCL backend builds."""
+    options: the one the OpenCL backend builds on a device that is (``cpu``) or is not a
+    CPU, with ``local_bytes`` of local memory (``kernel_layout``)."""
     check_renders(shader)
     return shader.kernel(specialisation(shader, values, medium, options), lanes=options.lanes,
                          tile=options.tile, passes=render_passes(options),
                          all_pairs=not options.binning, debug_nan=options.debug_nan,
-                         kernel_model=KERNEL_MODELS[options.kernel])
+                         kernel_model=KERNEL_MODELS[options.kernel],
+                         layout=kernel_layout(options, cpu, local_bytes))
 
 
 def opencl_source(shader: Shader, params: Mapping[str, Any] | None = None,
@@ -379,8 +406,10 @@ class Binding:
     def scene(self) -> dict[str, Any]:
         return scene_globals(self.medium, self.options)
 
-    def kernel(self) -> KernelSource:
-        return kernel_source(self.shader, self.values, self.medium, self.options)
+    def kernel(self, device: tuple[bool, int] = (True, 512 << 10)) -> KernelSource:
+        """The render kernel for a device that is or is not a CPU, with so many bytes of
+        local memory (``opencl.device_traits``)."""
+        return kernel_source(self.shader, self.values, self.medium, self.options, *device)
 
     def attributes(self, seg: Any) -> dict[str, np.ndarray]:
         return segment_attributes(self.shader, seg)

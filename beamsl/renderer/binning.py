@@ -571,7 +571,8 @@ def _tile_pairs(fp: _Footprints, idx: np.ndarray, nrows: np.ndarray, grid: _Grid
     rep = np.repeat(np.arange(len(sid)), cnt)
     col = cs[rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
     masks = _block_masks(fp, sid, row, rep, col, grid) if grid.blocks is not None else None
-    tile_id = row[rep] * grid.tiles_x + col
+    tile_id = (row[rep] * grid.tiles_x + col).astype(
+        np.uint16 if grid.tiles_x * grid.tiles_y <= 1 << 16 else np.int32)
     sid = sid[rep]
     if grid.tile_far is not None:
         deep = fp.dmin[sid] > grid.tile_far[tile_id]
@@ -608,23 +609,37 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
     fast_out = [i for d in done for i in d[2]]
     masks_out = [i for d in done for i in d[4]]
     stats = {"segments": len(seg), **{k: sum(d[3][k] for d in done) for k in _COUNTS}}
-    tile_ids = np.concatenate(tiles_out) if tiles_out else np.zeros(0, np.int64)
-    items = np.concatenate(items_out) if items_out else np.zeros(0, np.int32)
-    if len(items) > np.iinfo(np.int32).max:
-        raise BeamslError(f"{len(items)} beam-tile pairs exceed the int32 limit; use larger "
-                          f"tiles or fewer beams", "binning")
     ntiles = grid.tiles_x * grid.tiles_y
-    key = tile_ids.astype(np.uint16) if ntiles <= 1 << 16 else tile_ids
-    order = np.argsort(key, kind="stable")
+    total = sum(len(i) for i in items_out)
+    if total > np.iinfo(np.int32).max:
+        raise BeamslError(f"{total} beam-tile pairs exceed the int32 limit; use larger "
+                          f"tiles or fewer beams", "binning")
+    counts = np.zeros(ntiles, np.int64)
+    for t in tiles_out:
+        counts += np.bincount(t, minlength=ntiles)
     offsets = np.zeros(ntiles + 1, np.int64)
-    np.cumsum(np.bincount(tile_ids, minlength=ntiles), out=offsets[1:])
-    stats["pairs"] = int(len(items))
-    tile_fast = None
-    if fast:
-        tile_fast = (np.concatenate(fast_out) if fast_out else np.zeros(0, bool))[order]
+    np.cumsum(counts, out=offsets[1:])
+    stats["pairs"] = int(total)
+    items = np.empty(total, np.int32)
+    tile_fast = np.empty(total, bool) if fast else None
+    tile_masks = np.empty(total, np.uint64) if blocks is not None else None
+    # a counting sort, piece by piece in segment order: each tile's list stays ascending
+    # and no array of the pairs' count is sorted whole (memory: docs/kernel.md)
+    cursor = offsets[:-1].copy()
+    for k, (t, i) in enumerate(zip(tiles_out, items_out)):
+        order = np.argsort(t, kind="stable")
+        ts = t[order]
+        n_t = np.bincount(ts, minlength=ntiles)
+        first = np.cumsum(n_t) - n_t
+        pos = cursor[ts] + (np.arange(len(ts)) - first[ts])
+        items[pos] = i[order]
+        if tile_fast is not None:
+            tile_fast[pos] = fast_out[k][order]
+        if tile_masks is not None:
+            tile_masks[pos] = masks_out[k][order]
+        cursor += n_t
+        tiles_out[k] = items_out[k] = None  # type: ignore[call-overload]  # free as we go
+    if tile_fast is not None:
         stats["fast_pairs"] = int(tile_fast.sum())
-    tile_masks = None
-    if blocks is not None:
-        tile_masks = (np.concatenate(masks_out) if masks_out else np.zeros(0, np.uint64))[order]
-    return Bins(offsets.astype(np.int32), items[order], grid.tiles_x, grid.tiles_y, grid.tile,
+    return Bins(offsets.astype(np.int32), items, grid.tiles_x, grid.tiles_y, grid.tile,
                 camera.width, camera.height, stats, tile_fast, tile_masks)

@@ -86,6 +86,15 @@ def get_context(device: str | None = None) -> Any:
     return ctx
 
 
+def device_traits(device: str | None = None) -> tuple[bool, int]:
+    """Whether the device ``get_context(device)`` picks is a CPU, and its local memory
+    per work-group in bytes (the render kernel's layout follows them:
+    bind.kernel_layout)."""
+    import pyopencl as cl
+    dev = get_context(device).devices[0]
+    return bool(dev.type & cl.device_type.CPU), int(dev.local_mem_size)
+
+
 def build_options(ctx: Any) -> list[str]:
     """BUILD_OPTIONS, plus BSL_INLINE_BUILTINS on PoCL: its builtin library is not inlined,
     so the runtime spells the hot builtins inline itself (runtime/prelude.cl), which needs
@@ -239,7 +248,7 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
     import pyopencl as cl
 
     options = binding.options
-    ks = binding.kernel()
+    ks = binding.kernel(device_traits(options.device))
     key = _prepared_key(binding, beams, camera, ks)
     p = _PREPARED.get(key)
     if p is not None:
@@ -310,7 +319,7 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
 
     options = binding.options
     # this binding's kernel interface: the same source may take other textures by name
-    ks = binding.kernel()
+    ks = binding.kernel(device_traits(options.device))
     ctx, queue, kern, seg, bufs = p.ctx, p.queue, p.kern, p.seg, p.buffers
     W, H = camera.width, camera.height
     (ox, oy), (FW, FH) = camera.origin, camera.frame_size
@@ -355,7 +364,7 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
                              "bin_s": 0.0 if reused else p.bin_s,
                              "render_s": t_render, "total_s": time.perf_counter() - t0,
                              "fast_pairs": p.fast_pairs, "reused": reused,
-                             "lanes": options.lanes, "culled": p.culled,
+                             "lanes": options.lanes, "layout": ks.layout, "culled": p.culled,
                              "cull_error_bound": p.cull_bound}
     if nan_buf is not None:
         stats.update(_nan_report(queue, nan_buf, FW, (ox, oy)))
