@@ -398,14 +398,15 @@ class Beams:
             parts["parent"].append(n + k)
             for name in attrs:
                 attrs[name].append(c.attributes[name][k])
-        cat = {key: np.concatenate(v) for key, v in parts.items()}
+        cat = {key: v[0] if len(v) == 1 else np.concatenate(v) for key, v in parts.items()}
         return Segments(
             start=cat["start"].astype(f32), direction=cat["direction"].astype(f32),
             length=cat["length"].astype(f32), radius=cat["radius"].astype(f32),
             power=cat["power"].astype(f32), beam_id=cat["beam_id"].astype(np.int32),
             v0=cat["v0"].astype(f32), total_length=cat["total_length"].astype(f32),
             beam_start=cat["beam_start"].astype(f32), parent=cat["parent"].astype(np.int32),
-            attributes={k: np.concatenate(v).astype(f32) for k, v in attrs.items()},
+            attributes={k: (v[0] if len(v) == 1 else np.concatenate(v)).astype(f32)
+                        for k, v in attrs.items()},
             camera_position=cam)
 
     @classmethod

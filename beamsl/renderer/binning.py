@@ -33,7 +33,8 @@ from ..base.diagnostics import BeamslError
 from .beams import Segments
 from .camera import Camera
 
-_CHUNK = 1 << 15          # segments per vectorised step (and per thread)
+_CHUNK = 1 << 15          # segments per vectorised step (and per thread); a chunk's pairs
+                          # hold their segment's index in the chunk as a uint16
 _MAX_THREADS = 8          # chunks binned at once (threads past the cores only contend)
 _COUNTS = ("culled_behind", "culled_frustum", "culled_depth", "covers_all", "candidate_pairs",
            "culled_refine", "culled_depth_pairs")
@@ -489,7 +490,7 @@ def _bin_chunk(seg: Segments, lo: int, camera: Camera, grid: _Grid
         if masks is not None:
             masks_out.append(masks)
         tiles_out.append(tile_id)
-        items_out.append((sid + lo).astype(np.int32))
+        items_out.append(sid.astype(np.uint16))
         if grid.cone is not None:
             fast_out.append(_unclipped(fp, sid, tile_id, grid.cone))
     return tiles_out, items_out, fast_out, st, masks_out
@@ -606,9 +607,11 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
         done = [_bin_chunk(seg, lo, camera, grid) for lo in chunks]
     tiles_out = [t for d in done for t in d[0]]
     items_out = [i for d in done for i in d[1]]
+    bases = [lo for lo, d in zip(chunks, done) for _ in d[1]]
     fast_out = [i for d in done for i in d[2]]
     masks_out = [i for d in done for i in d[4]]
     stats = {"segments": len(seg), **{k: sum(d[3][k] for d in done) for k in _COUNTS}}
+    del done  # the pieces are freed one by one below
     ntiles = grid.tiles_x * grid.tiles_y
     total = sum(len(i) for i in items_out)
     if total > np.iinfo(np.int32).max:
@@ -632,13 +635,17 @@ def bin_segments(seg: Segments, camera: Camera, tile: int = 32,
         n_t = np.bincount(ts, minlength=ntiles)
         first = np.cumsum(n_t) - n_t
         pos = cursor[ts] + (np.arange(len(ts)) - first[ts])
-        items[pos] = i[order]
+        items[pos] = i[order].astype(np.int32) + np.int32(bases[k])
         if tile_fast is not None:
             tile_fast[pos] = fast_out[k][order]
         if tile_masks is not None:
             tile_masks[pos] = masks_out[k][order]
         cursor += n_t
-        tiles_out[k] = items_out[k] = None  # type: ignore[call-overload]  # free as we go
+        tiles_out[k] = items_out[k] = None  # type: ignore[call-overload]
+        if fast_out:
+            fast_out[k] = None  # type: ignore[call-overload]
+        if masks_out:
+            masks_out[k] = None  # type: ignore[call-overload]
     if tile_fast is not None:
         stats["fast_pairs"] = int(tile_fast.sum())
     return Bins(offsets.astype(np.int32), items, grid.tiles_x, grid.tiles_y, grid.tile,

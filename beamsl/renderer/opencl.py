@@ -128,40 +128,50 @@ def build_program(ctx: Any, source: str) -> Any:
     return prg
 
 
+_PACK_CHUNK = 1 << 16  # beams set up together in float64 (bounds the temporaries)
+
+
 def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
     """Float32 beam records of ``ks.beam_stride`` floats (kernel.BEAM_ROWS, then
     attributes) and int32 ids."""
     n = len(seg.radius)
     buf = np.zeros((max(n, 1), ks.beam_stride), dtype=np.float32)
-    if n:
-        normal, sin_bound = beam_wedges(seg.start, seg.direction, seg.length, seg.radius)
-        # the segment's set-up, once per beam in float64 (runtime bsl_beam_record)
-        w = np.asarray(seg.start, dtype=np.float64)
-        d32 = np.asarray(seg.direction, dtype=np.float32)
-        d = d32.astype(np.float64)
-        m = np.cross(w, d)
-        r32 = np.asarray(seg.radius, dtype=np.float32)
-        with np.errstate(divide="ignore"):
-            inv_r = np.float32(1.0) / r32
-        cols = {"nx": normal[:, 0], "ny": normal[:, 1], "nz": normal[:, 2], "nsin": sin_bound,
-                "dx": d32[:, 0], "dy": d32[:, 1], "dz": d32[:, 2], "len": seg.length,
-                "mx": m[:, 0], "my": m[:, 1], "mz": m[:, 2],
-                "dw": np.einsum("ij,ij->i", d, w), "r": r32, "ir": inv_r,
-                "ml": np.linalg.norm(m, axis=1),
-                "pr": seg.power[:, 0], "pg": seg.power[:, 1], "pb": seg.power[:, 2],
-                "v0": seg.v0, "total": seg.total_length, "bx": seg.beam_start[:, 0],
-                "by": seg.beam_start[:, 1], "bz": seg.beam_start[:, 2]}
-        for i, name in enumerate(BEAM_ROWS):
-            buf[:n, i] = cols[name]
-        for name, rws in ks.attribute_rows.items():
-            vals = seg.attributes.get(name)
-            if vals is None:
-                vals = np.full(n, np.nan)
-            vals = np.asarray(vals, dtype=np.float32).reshape(n, -1)
-            for j, r in enumerate(rws):
-                buf[:n, r] = vals[:, min(j, vals.shape[1] - 1)]
+    for lo in range(0, n, _PACK_CHUNK):
+        _pack_chunk(seg, ks, buf, lo, min(n, lo + _PACK_CHUNK))
     ids = np.asarray(seg.beam_id, dtype=np.int32) if n else np.zeros(1, np.int32)
     return buf, ids
+
+
+def _pack_chunk(seg: Any, ks: KernelSource, buf: np.ndarray, lo: int, hi: int) -> None:
+    part = slice(lo, hi)
+    normal, sin_bound = beam_wedges(seg.start[part], seg.direction[part], seg.length[part],
+                                    seg.radius[part])
+    # the segment's set-up, once per beam in float64 (runtime bsl_beam_record)
+    w = np.asarray(seg.start[part], dtype=np.float64)
+    d32 = np.asarray(seg.direction[part], dtype=np.float32)
+    d = d32.astype(np.float64)
+    m = np.cross(w, d)
+    r32 = np.asarray(seg.radius[part], dtype=np.float32)
+    with np.errstate(divide="ignore"):
+        inv_r = np.float32(1.0) / r32
+    power, start = seg.power[part], seg.beam_start[part]
+    cols = {"nx": normal[:, 0], "ny": normal[:, 1], "nz": normal[:, 2], "nsin": sin_bound,
+            "dx": d32[:, 0], "dy": d32[:, 1], "dz": d32[:, 2], "len": seg.length[part],
+            "mx": m[:, 0], "my": m[:, 1], "mz": m[:, 2],
+            "dw": np.einsum("ij,ij->i", d, w), "r": r32, "ir": inv_r,
+            "ml": np.linalg.norm(m, axis=1),
+            "pr": power[:, 0], "pg": power[:, 1], "pb": power[:, 2],
+            "v0": seg.v0[part], "total": seg.total_length[part], "bx": start[:, 0],
+            "by": start[:, 1], "bz": start[:, 2]}
+    rows = buf[part]
+    for i, name in enumerate(BEAM_ROWS):
+        rows[:, i] = cols[name]
+    for name, rws in ks.attribute_rows.items():
+        vals = seg.attributes.get(name)
+        vals = (np.full(hi - lo, np.nan) if vals is None else
+                np.asarray(vals[part], dtype=np.float32).reshape(hi - lo, -1))
+        for j, r in enumerate(rws):
+            rows[:, r] = vals[:, min(j, vals.shape[1] - 1)]
 
 
 @dataclass(eq=False)
@@ -217,7 +227,7 @@ def _prepared_key(binding: Binding, beams: Beams, camera: Camera, ks: KernelSour
     """What a prepared render depends on: the kernel's source and device, the shader (its
     attribute defaults fill the segments), the options binning reads, the medium (culling),
     every beam array and the camera."""
-    h = hashlib.blake2b(digest_size=20)
+    h = hashlib.sha256()  # twice blake2b's speed where the CPU has SHA instructions
     o = binding.options
     m = binding.medium
     h.update(repr((ks.source, binding.shader.source_hash, o.device, o.tile, o.lanes,
@@ -285,10 +295,14 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
     bufs = {"out": cl.Buffer(ctx, mf.WRITE_ONLY, (oy + H) * FW * 3 * 4),
             "depth": _upload(ctx, tmax32.reshape(-1) if has_depth else np.zeros(1, np.float32)),
             "packed": _upload(ctx, beam_buf),
-            "beams": cl.Buffer(ctx, mf.READ_WRITE, max(beam_buf.nbytes, 4)),
             "ids": _upload(ctx, ids), "offsets": _upload(ctx, offsets),
             "items": _upload(ctx, items), "masks": _upload(ctx, masks)}
-    nbytes = 2 * beam_buf.nbytes + ids.nbytes + items.nbytes + masks.nbytes + (oy + H) * FW * 12
+    # the pre-pass writes its per-beam values into a working copy of the records; a kernel
+    # without one reads them as packed
+    bufs["beams"] = (cl.Buffer(ctx, mf.READ_WRITE, max(beam_buf.nbytes, 4)) if ks.prepass
+                     else bufs["packed"])
+    nbytes = ((1 + ks.prepass) * beam_buf.nbytes + ids.nbytes + items.nbytes + masks.nbytes
+              + (oy + H) * FW * 12)
     p = Prepared(ctx, queue, prg, kern, seg, culled, cull_bound, offsets, launch, pairs,
                  fast_pairs, bin_s, build_s, nbytes, bufs)
     if nbytes <= MAX_PREPARED_BYTES:
@@ -328,7 +342,7 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
     out = np.zeros((H, FW, 3), dtype=np.float32)
     f, r, u = camera.basis()
     nbeam_bytes = int(bufs["packed"].size)
-    if len(seg.radius):
+    if len(seg.radius) and ks.prepass:
         cl.enqueue_copy(queue, bufs["beams"], bufs["packed"], byte_count=nbeam_bytes)
     cam_pos = [np.float32(x) for x in camera.position]
     extra = shader_args(ctx, ks, binding)
@@ -461,12 +475,16 @@ def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
 
 
 def _upload(ctx: Any, a: np.ndarray) -> Any:
-    """A read-only device copy of ``a`` (one element when ``a`` is empty)."""
+    """A read-only device buffer of ``a`` (one element when ``a`` is empty).  On a CPU
+    device it is ``a``'s own memory (the buffer keeps ``a`` alive), so the tile lists and
+    beam records are not held twice; elsewhere a copy."""
     import pyopencl as cl
     a = np.ascontiguousarray(a)
     if a.size == 0:
         a = np.zeros(1, dtype=a.dtype)
-    return cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
+    cpu = bool(ctx.devices[0].type & cl.device_type.CPU)
+    return cl.Buffer(ctx, cl.mem_flags.READ_ONLY | (cl.mem_flags.USE_HOST_PTR if cpu else
+                                                    cl.mem_flags.COPY_HOST_PTR), hostbuf=a)
 
 
 def shader_args(ctx: Any, ks: Any, binding: Binding,
