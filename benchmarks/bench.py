@@ -119,10 +119,10 @@ PLANS = {
                   numpy_pairs=6e7, unopt_seconds=3.0, accuracy=(128, 8, (1000, 10000, 100000))),
     "full": Plan("full", tuple(_c("spot", LOW, [1000, 10000, 100000, 1000000])
                                + _c("spot", LOW, [10000], [0.5, 2.0, 4.0])
-                               + _c("spot", HD, [1000, 10000, 100000])
+                               + _c("spot", HD, [1000, 10000, 100000, 1000000])
                                + _c("curved", LOW, [1000, 4000, 16000])
                                + _c("curved", HD, [1000])
-                               + _c("dense", HD, [100000])
+                               + _c("dense", HD, [10000, 100000, 1000000])
                                + _c("dense", FHD, [100000, 1000000])),
                  numpy_pairs=1e8, unopt_seconds=10.0),
 }

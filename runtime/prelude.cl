@@ -200,6 +200,7 @@ inline __attribute__((always_inline)) vfloat bsl_rsqrt_nr16(vfloat x)
 /* scalar rounding for the tile set-up's intervals: LLVM's intrinsics, not library calls */
 #define BSL_SCEIL(x) __builtin_ceilf(x)
 #define BSL_SFLOOR(x) __builtin_floorf(x)
+#define BSL_PREFETCH(p) __builtin_prefetch(p)
 /* a vector at any float's address in local memory (vloadn/vstoren are calls on PoCL) */
 typedef vfloat bsl_vfloat_u __attribute__((aligned(4)));
 #define BSL_VLOAD_LOCAL(p) (*(__local const bsl_vfloat_u*)(p))
@@ -209,6 +210,7 @@ typedef vfloat bsl_vfloat_u __attribute__((aligned(4)));
 #define BSL_VSTORE_LOCAL(x, p) BSL_VSTORE(x, p)
 #define BSL_SCEIL(x) ceil(x)
 #define BSL_SFLOOR(x) floor(x)
+#define BSL_PREFETCH(p) prefetch((p), 1)
 #define BSL_VSQRT(x) sqrt(x)
 #define BSL_VRSQRT(x) rsqrt(x)
 #define BSL_VRSQRT_NR(x) rsqrt(x)

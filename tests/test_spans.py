@@ -66,7 +66,7 @@ def float64_hits(beams: beamsl.Beams, cam: beamsl.Camera) -> np.ndarray:
 EYE = dict(position=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0))
 
 
-@pytest.mark.parametrize("lanes,tile", [(16, 32), (8, 16), (4, 8), (1, 8), (16, 64)])
+@pytest.mark.parametrize("lanes,tile", [(16, 32), (8, 16), (4, 8), (4, 4), (1, 8), (16, 64)])
 def test_spans_shade_every_hit(lanes: int, tile: int) -> None:
     """Hit counts per pixel: the same as the blocks layout's, and as float64 geometry's
     but for rounding at the tube's edge; image sizes that are not whole tiles."""

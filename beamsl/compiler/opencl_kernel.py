@@ -537,6 +537,7 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
                         nan_check="", tail=_SPAN_SUM)
     return f"""{head}
 #define BSL_ACC_PLANE (BSL_TILE * BSL_TILE + 2 * BSL_LANES)
+#define BSL_AHEAD 4
 {_kernel_params(iface, False)}
 {{
     const int tile = tile_base + get_global_id(0);
@@ -597,6 +598,14 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
     for (int k = k_begin; k < k_end; ++k) {{
         const int b_item = tile_items[k];
         const int b = b_item & 0x7fffffff;
+        /* the records of the beams a few ahead: a tile's beams lie all over the buffer */
+        if (k + BSL_AHEAD < k_end) {{
+            __global const float* ahead =
+                beams + (tile_items[k + BSL_AHEAD] & 0x7fffffff) * BSL_BEAM_STRIDE;
+            for (int line = 0; line < BSL_BEAM_STRIDE; line += 16)
+                BSL_PREFETCH(ahead + line);
+            BSL_PREFETCH(ahead + BSL_BEAM_STRIDE - 1);
+        }}
         __global const float* wv = beams + b * BSL_BEAM_STRIDE;
         /* per row, the columns c with |l0 + y ly + c lx| <= thr (docs/kernel.md), widened
            by a fiftieth of a pixel against float32 rounding; rows past the tile's last
@@ -660,29 +669,13 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
                    tmax = VF(-1.0f);
             for (int j = 0; j < runs; ++j) {{
                 const int l0 = run_l[j], n = run_n[j], o = run_i[j];
-                if (n >= 4) {{
-                    const vint in = (BSL_IOTA >= (float)l0) & (BSL_IOTA < (float)(l0 + n));
-                    __local const float* src = rays + o - l0;
-                    ax = select(ax, BSL_VLOAD_LOCAL(src), in);
-                    ay = select(ay, BSL_VLOAD_LOCAL(src + BSL_ACC_PLANE), in);
-                    az = select(az, BSL_VLOAD_LOCAL(src + 2 * BSL_ACC_PLANE), in);
-                    m_entry = select(m_entry, BSL_VLOAD_LOCAL(src + 3 * BSL_ACC_PLANE), in);
-                    tmax = select(tmax, BSL_VLOAD_LOCAL(src + 4 * BSL_ACC_PLANE), in);
-                }} else {{
-                    float* pa = (float*)&ax;
-                    float* pb = (float*)&ay;
-                    float* pc = (float*)&az;
-                    float* pd = (float*)&m_entry;
-                    float* pe = (float*)&tmax;
-                    for (int l = l0; l < l0 + n; ++l) {{
-                        const int i = o + l - l0;
-                        pa[l] = rays[i];
-                        pb[l] = rays[i + BSL_ACC_PLANE];
-                        pc[l] = rays[i + 2 * BSL_ACC_PLANE];
-                        pd[l] = rays[i + 3 * BSL_ACC_PLANE];
-                        pe[l] = rays[i + 4 * BSL_ACC_PLANE];
-                    }}
-                }}
+                const vint in = (BSL_IOTA >= (float)l0) & (BSL_IOTA < (float)(l0 + n));
+                __local const float* src = rays + o - l0;
+                ax = select(ax, BSL_VLOAD_LOCAL(src), in);
+                ay = select(ay, BSL_VLOAD_LOCAL(src + BSL_ACC_PLANE), in);
+                az = select(az, BSL_VLOAD_LOCAL(src + 2 * BSL_ACC_PLANE), in);
+                m_entry = select(m_entry, BSL_VLOAD_LOCAL(src + 3 * BSL_ACC_PLANE), in);
+                tmax = select(tmax, BSL_VLOAD_LOCAL(src + 4 * BSL_ACC_PLANE), in);
             }}
             vfloat q_r = VF(0.0f), q_g = VF(0.0f), q_b = VF(0.0f);
         {_sample_paths(kernel_model)}
