@@ -247,3 +247,22 @@ def test_grouped_steps_give_the_same_lists(monkeypatch: pytest.MonkeyPatch) -> N
     assert whole.stats == steps.stats and whole.stats["pairs"] > 1000
     np.testing.assert_array_equal(whole.tile_offsets, steps.tile_offsets)
     np.testing.assert_array_equal(whole.tile_items, steps.tile_items)
+
+
+def test_closed_form_tangent_slopes_hold_the_angle_ranges() -> None:
+    """Capsules wholly in front take their slope range from the tangents' closed form: the
+    range the tangents' angles give, to the angles' float64 rounding."""
+    from beamsl.renderer.binning import _slope_range, _slope_range_angles
+    rng = np.random.default_rng(1)
+    n = 20000
+    x0, z0, x1, z1 = rng.uniform(-5, 5, (4, n))
+    z0, z1 = np.abs(z0) + 0.01, np.abs(z1) + 0.01
+    r = rng.uniform(1e-4, 0.5, n)
+    lo, hi, behind = _slope_range(x0, z0, x1, z1, r)
+    lo2, hi2, behind2 = _slope_range_angles(x0, z0, x1, z1, r)
+    front = (z0 > 2 * r) & (z1 > 2 * r)
+    assert 0.5 < front.mean() < 1 and np.array_equal(behind, behind2)
+    scale = 1 + np.maximum(np.abs(lo2), np.abs(hi2))
+    assert np.all(np.abs(lo - lo2)[front] <= 1e-9 * scale[front])
+    assert np.all(np.abs(hi - hi2)[front] <= 1e-9 * scale[front])
+    assert np.array_equal(lo[~front], lo2[~front]) and np.array_equal(hi[~front], hi2[~front])

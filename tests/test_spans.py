@@ -158,3 +158,23 @@ def test_a_tile_too_big_for_local_memory_is_refused_or_takes_blocks() -> None:
                                                                            layout="spans"))
     res = beamsl.render(COUNT, beams, cam, med, options=beamsl.RenderOptions(tile=128))
     assert res.stats["layout"] == "blocks"
+
+
+def test_evaluated_lanes_count_the_kernels_work() -> None:
+    """stats["evaluated_lanes"]: the lanes each layout's kernel shades, at least one per hit
+    (a count shader's image sums to the hits); on thin beams the spans layout fills most of
+    its lanes and the blocks layout far fewer."""
+    dense = scenes.DenseThin()
+    beams = dense.beams(4000, dense.radius(4000))
+    cam = scenes.camera(640, 360)   # beams 0.5 pixel wide
+    spans = render(COUNT, beams, cam, "spans")
+    blocks = render(COUNT, beams, cam, "blocks")
+    hits = float(spans.image[..., 0].sum())
+    assert hits > 10_000 and float(blocks.image[..., 0].sum()) == hits
+    s, b = spans.stats["evaluated_lanes"], blocks.stats["evaluated_lanes"]
+    assert s % 16 == 0 and b % 16 == 0
+    assert hits <= s <= 3 * hits, (hits, s)   # 40 % of the spans' lanes hit
+    assert b >= 4 * s, (b, s)                  # 7 % of the blocks'
+    crop = beamsl.Camera(position=cam.position, look_at=(0.0, 0.0, 0.0), fov=cam.fov,
+                         width=96, height=64, window=(64, 32, 640, 360))
+    assert 0 < render(COUNT, beams, crop, "spans").stats["evaluated_lanes"] < s

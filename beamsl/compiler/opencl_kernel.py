@@ -475,7 +475,8 @@ def _kernel_head(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
 
 
 def _kernel_params(iface: KernelInterface, debug_nan: bool) -> str:
-    """``bsl_render``'s parameters (the same in both layouts: the host binds them once)."""
+    """``bsl_render``'s parameters (the same in both layouts: the host binds them once).
+    ``lane_counts``: per work-item, the lanes it evaluated (``stats["evaluated_lanes"]``)."""
     nan_param = ",\n    __global int* nan_report" if debug_nan else ""
     return f"""__kernel void bsl_render(
     __global float* restrict out, const int width, const int height, const int tiles_x,
@@ -490,7 +491,7 @@ def _kernel_params(iface: KernelInterface, debug_nan: bool) -> str:
     const float rz, const float ux, const float uy, const float uz,
     const float tan_half_fov, const float aspect, const int has_box, const float box_x0,
     const float box_y0, const float box_z0, const float box_x1, const float box_y1,
-    const float box_z1{_shader_params(iface)}{nan_param})"""
+    const float box_z1, __global int* restrict lane_counts{_shader_params(iface)}{nan_param})"""
 
 
 def _sample_paths(kernel_model: int) -> str:
@@ -594,7 +595,7 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
     const float row_y0 = (1.0f - 2.0f * ((float)ty0 + 0.5f) / height) * tan_half_fov;
     const float row_dy = -2.0f / height * tan_half_fov;
     const int k_begin = tile_offsets[tile], k_end = tile_offsets[tile + 1];
-    int pending = 0;
+    int pending = 0, lanes_done = 0;
     for (int k = k_begin; k < k_end; ++k) {{
         const int b_item = tile_items[k];
         const int b = b_item & 0x7fffffff;
@@ -679,6 +680,7 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
             }}
             vfloat q_r = VF(0.0f), q_g = VF(0.0f), q_b = VF(0.0f);
         {_sample_paths(kernel_model)}
+            lanes_done += BSL_LANES;
             const float* lr = (const float*)&q_r;
             const float* lg = (const float*)&q_g;
             const float* lb = (const float*)&q_b;
@@ -721,6 +723,7 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
             out[o + 1] = tot[i + BSL_ACC_PLANE] + acc[i + BSL_ACC_PLANE];
             out[o + 2] = tot[i + 2 * BSL_ACC_PLANE] + acc[i + 2 * BSL_ACC_PLANE];
         }}
+    lane_counts[tile] = lanes_done;
 }}
 """
 
@@ -767,12 +770,14 @@ def _render_kernel(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
     }}
     vfloat tot_r = VF(0.0f), tot_g = VF(0.0f), tot_b = VF(0.0f);
     vfloat acc_r = VF(0.0f), acc_g = VF(0.0f), acc_b = VF(0.0f);
-    int pending = 0;
+    int pending = 0, lanes_done = 0;
     {loop_head}
 {wedge}{_beam_setup(record)}
+        lanes_done += BSL_LANES;
         {_sample_paths(kernel_model)}
     }}
     }}
+    lane_counts[gid + tile_base * per_tile] = active ? lanes_done : 0;
     if (!active) return;
     tot_r += acc_r; tot_g += acc_g; tot_b += acc_b;
     float lr[BSL_LANES], lg[BSL_LANES], lb[BSL_LANES];

@@ -102,7 +102,40 @@ def beam_wedges(start: np.ndarray, direction: np.ndarray, length: np.ndarray,
 def _slope_range(x0: np.ndarray, z0: np.ndarray, x1: np.ndarray, z1: np.ndarray,
                  r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Range [lo, hi] of slopes x/z over the 2D capsule (x0,z0)-(x1,z1) radius r with z > 0,
-    and a mask of capsules that lie wholly behind (z <= 0)."""
+    and a mask of capsules that lie wholly behind (z <= 0).  Where both end circles lie
+    in front (z > 2r), the slopes of their tangents from the eye in closed form; elsewhere
+    by the tangents' angles (``_slope_range_angles``)."""
+    front = (z0 > 2.0 * r) & (z1 > 2.0 * r)
+    if not front.all():
+        lo, hi, behind = (np.empty(len(r)), np.empty(len(r)), np.zeros(len(r), bool))
+        rest = ~front
+        lo[rest], hi[rest], behind[rest] = _slope_range_angles(x0[rest], z0[rest], x1[rest],
+                                                              z1[rest], r[rest])
+        if front.any():
+            lo[front], hi[front] = _tangent_slopes(x0[front], z0[front], x1[front], z1[front],
+                                                   r[front])
+        return lo, hi, behind
+    return (*_tangent_slopes(x0, z0, x1, z1, r), np.zeros(len(r), bool))
+
+
+def _tangent_slopes(x0: np.ndarray, z0: np.ndarray, x1: np.ndarray, z1: np.ndarray,
+                    r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slopes x/z of the tangents from the eye to the circles (x, z) radius r, z > 2r:
+    (z^2 - r^2) k^2 - 2 x z k + x^2 - r^2 = 0; the capsule's range is their union (the
+    slope grows with the angle), padded by float64 rounding."""
+    out = []
+    for x, z in ((x0, z0), (x1, z1)):
+        den = z * z - r * r
+        root = r * np.sqrt(x * x + den)
+        out.append(((x * z - root) / den, (x * z + root) / den))
+    lo = np.minimum(out[0][0], out[1][0])
+    hi = np.maximum(out[0][1], out[1][1])
+    pad = 1e-12 * (1.0 + np.abs(lo) + np.abs(hi))
+    return lo - pad, hi + pad
+
+
+def _slope_range_angles(x0: np.ndarray, z0: np.ndarray, x1: np.ndarray, z1: np.ndarray,
+                        r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ex, ez = x1 - x0, z1 - z0
     e2 = ex * ex + ez * ez
     s = np.clip(-(x0 * ex + z0 * ez) / np.where(e2 > 0, e2, 1.0), 0.0, 1.0)

@@ -296,7 +296,8 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
             "depth": _upload(ctx, tmax32.reshape(-1) if has_depth else np.zeros(1, np.float32)),
             "packed": _upload(ctx, beam_buf),
             "ids": _upload(ctx, ids), "offsets": _upload(ctx, offsets),
-            "items": _upload(ctx, items), "masks": _upload(ctx, masks)}
+            "items": _upload(ctx, items), "masks": _upload(ctx, masks),
+            "lanes": cl.Buffer(ctx, mf.READ_WRITE, (len(offsets) - 1) * ks.items_per_tile * 4)}
     # the pre-pass writes its per-beam values into a working copy of the records; a kernel
     # without one reads them as packed
     bufs["beams"] = (cl.Buffer(ctx, mf.READ_WRITE, max(beam_buf.nbytes, 4)) if ks.prepass
@@ -355,7 +356,7 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
                        *[np.float32(x) for x in f], *[np.float32(x) for x in r],
                        *[np.float32(x) for x in u],
                        np.float32(np.tan(np.radians(camera.fov) / 2)), np.float32(FW / FH),
-                       *_box_args(binding.medium, camera), *extra]
+                       *_box_args(binding.medium, camera), bufs["lanes"], *extra]
     nan_buf = None
     if options.debug_nan:
         nan_report = np.array([-1, -1], dtype=np.int32)
@@ -364,9 +365,12 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
         args.append(nan_buf)
     kern.set_args(*args)
     t_r = time.perf_counter()
+    lane_counts = np.zeros((len(p.offsets) - 1) * ks.items_per_tile, np.int32)
+    cl.enqueue_fill_buffer(queue, bufs["lanes"], np.int32(0), 0, lane_counts.nbytes)
     _launch_in_slices(ctx, queue, kern, p.offsets, ks.items_per_tile, options.progress,
                       p.launch, options.cancel)
     cl.enqueue_copy(queue, out, bufs["out"], src_offset=oy * FW * 3 * 4)
+    cl.enqueue_copy(queue, lane_counts, bufs["lanes"])
     queue.finish()
     if FW != W:
         out = np.ascontiguousarray(out[:, ox:ox + W])
@@ -378,7 +382,9 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
                              "bin_s": 0.0 if reused else p.bin_s,
                              "render_s": t_render, "total_s": time.perf_counter() - t0,
                              "fast_pairs": p.fast_pairs, "reused": reused,
-                             "lanes": options.lanes, "layout": ks.layout, "culled": p.culled,
+                             "lanes": options.lanes, "layout": ks.layout,
+                             "evaluated_lanes": int(lane_counts.sum(dtype=np.int64)),
+                             "culled": p.culled,
                              "cull_error_bound": p.cull_bound}
     if nan_buf is not None:
         stats.update(_nan_report(queue, nan_buf, FW, (ox, oy)))
