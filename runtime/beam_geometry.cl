@@ -231,17 +231,32 @@ BSL_FORCE_INLINE BslTube bsl_beam_tube(vfloat ax, vfloat ay, vfloat az, BslBeam 
     return t;
 }
 
-/* The sample where binning proved (binning._unclipped) that no lane's chord is clipped by
- * the end planes or the eye: Equation 3 as it stands, the exact sample's values for every
- * lane it reports a hit in.  *deep: some lane's chord ends beyond its ray's tmax, which
- * only the exact sample clips (the caller takes it instead). */
+/* The sample where no lane's chord is clipped by the end planes or the eye: Equation 3 as
+ * it stands, the exact sample's values for every lane it reports a hit in.  ``proven``:
+ * binning proved that (binning._unclipped), and *deep says some lane's chord ends beyond
+ * its ray's tmax, which only the exact sample clips.  Otherwise *deep says some lane in
+ * the tube has no chord here (a ray parallel to the axis), or a chord not shown here to
+ * lie inside the slab between the end planes, in front of the eye and before tmax, by
+ * margins (1e-5 of the axial coordinates' size) far past the float32 rounding of the
+ * exact sample's end planes; where it is 0 the exact sample would take t* and 1/sin
+ * too.  Either way the caller takes the exact sample where *deep is set. */
 BSL_FORCE_INLINE BslSample bsl_beam_sample_fast(vfloat ax, vfloat ay, vfloat az, vfloat tmax,
-                                                BslBeam b, int *deep)
+                                                BslBeam b, int proven, int *deep)
 {
     BslSample s;
     const BslTube t = bsl_beam_tube(ax, ay, az, b);
     vint valid = (t.k1 > t.k0) & (t.k1 < BSL_T_BIG) & t.in_tube;
-    *deep = BSL_ANY(valid & (t.k1 > tmax));
+    if (proven) {
+        *deep = BSL_ANY(valid & (t.k1 > tmax));
+    } else {
+        /* the chord's ends along the axis: s = t cos - d.start, inside (0, L) */
+        vfloat s0 = t.k0 * t.cos_ad - b.dw, s1 = t.k1 * t.cos_ad - b.dw;
+        vfloat m = 1e-5f * (fabs(t.k1 * t.cos_ad) + fabs(b.dw) + b.len) + 1e-30f;
+        vint safe = (fabs(t.cos_ad) > 1e-6f) & (fmin(s0, s1) > m) & (fmax(s0, s1) < b.len - m)
+                    & (t.k0 > 0.0f) & (t.k1 < tmax);
+        /* in the tube but not shown unclipped (parallel rays among them): exact */
+        *deep = BSL_ANY(t.in_tube & BSL_NOT(valid & safe));
+    }
     vfloat tc = t.tstar;
     s.inv_sin_theta = t.inv_s;
     s.chord = VF(0.0f);

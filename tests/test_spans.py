@@ -178,3 +178,27 @@ def test_evaluated_lanes_count_the_kernels_work() -> None:
     crop = beamsl.Camera(position=cam.position, look_at=(0.0, 0.0, 0.0), fov=cam.fov,
                          width=96, height=64, window=(64, 32, 640, 360))
     assert 0 < render(COUNT, beams, crop, "spans").stats["evaluated_lanes"] < s
+
+
+def test_the_device_proof_of_unclipped_chords_changes_no_bit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the spans kernel shows a queue's hit lanes unclipped it takes the fast sample;
+    the image is the exact sample's bit for bit: spot beams through a box, awkward segments
+    near and through the eye, behind a depth image."""
+    import beamsl.compiler.opencl_kernel as kernel
+    spot = scenes.SpotFog()
+    depth = np.full((72, 100), 6.0)
+    depth[:, :50] = 2.5
+    cases = [(spot.beams(3000, spot.radius(3000)), scenes.camera(160, 90), spot.medium),
+             (awkward_beams(), beamsl.Camera(fov=70, width=100, height=72, **EYE),
+              beamsl.Medium(sigma_s=0.3, sigma_a=0.1)),
+             (awkward_beams(seed=11), beamsl.Camera(fov=70, width=100, height=72,
+                                                    depth=depth, **EYE),
+              beamsl.Medium(sigma_s=0.3))]
+    images = []
+    for proof in (True, False):
+        monkeypatch.setattr(kernel, "SPAN_PROOF", proof)
+        shader = beamsl.compile("shader physical() { }")   # a fresh kernel cache
+        images.append([render(shader, b, c, "spans", m).image for b, c, m in cases])
+    for proved, exact in zip(*images):
+        assert exact.max() > 0 and np.array_equal(proved, exact)

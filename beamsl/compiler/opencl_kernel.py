@@ -58,6 +58,9 @@ BLOCK_MASKS = "device"
 # pixels of each row's exact wedge interval, shading full vectors of them (CPUs, where a
 # thin beam would leave most of a block's lanes idle)
 LAYOUTS = ("blocks", "spans")
+# the spans layout takes the fast sample wherever it shows a queue's hit lanes unclipped
+# (beam_geometry.cl, bsl_beam_sample_fast), not only where binning proved it
+SPAN_PROOF = True
 
 
 def spans_local_bytes(tile: int, lanes: int) -> int:
@@ -494,13 +497,14 @@ def _kernel_params(iface: KernelInterface, debug_nan: bool) -> str:
     const float box_z1, __global int* restrict lane_counts{_shader_params(iface)}{nan_param})"""
 
 
-def _sample_paths(kernel_model: int) -> str:
+def _sample_paths(kernel_model: int, prove: bool = False) -> str:
     """A beam's sample for the lanes' rays, shaded: the fast path where binning marked the
-    pair, the exact path for the rest (and where a fast lane's chord ends past tmax)."""
-    return f"""int exact = b_item >= 0;
+    pair (or, with ``prove``, wherever the fast sample shows its hit lanes unclipped), the
+    exact path for the rest (and where a fast lane's chord ends past tmax)."""
+    return f"""int exact = {"0" if prove else "b_item >= 0"};
         if (!exact) {{
             int deep;
-            const BslSample s = bsl_beam_sample_fast(ax, ay, az, tmax, bb, &deep);
+            const BslSample s = bsl_beam_sample_fast(ax, ay, az, tmax, bb, b_item < 0, &deep);
             exact = deep;
             if (!deep && BSL_ANY(s.hit)) {{
                 BSL_SHADE
@@ -679,7 +683,7 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
                 tmax = select(tmax, BSL_VLOAD_LOCAL(src + 4 * BSL_ACC_PLANE), in);
             }}
             vfloat q_r = VF(0.0f), q_g = VF(0.0f), q_b = VF(0.0f);
-        {_sample_paths(kernel_model)}
+        {_sample_paths(kernel_model, SPAN_PROOF)}
             lanes_done += BSL_LANES;
             const float* lr = (const float*)&q_r;
             const float* lg = (const float*)&q_g;
