@@ -55,8 +55,8 @@ BLOCK_MASKS = "device"
 # How a tile's pixels meet its beams (docs/kernel.md, "Layouts"): "blocks": a work-group
 # per tile, each work-item shades a fixed block of pixels against every beam that may hit
 # it (GPUs); "spans": one work-item per tile walks its beams and, per beam, queues the
-# pixels of each row's exact wedge interval, shading full vectors of them (CPUs, where a
-# thin beam would leave most of a block's lanes idle)
+# pixels of each row's wedge interval, shading full vectors of them (CPUs, where a thin
+# beam would leave most of a block's lanes idle)
 LAYOUTS = ("blocks", "spans")
 # the spans layout takes the fast sample wherever it shows a queue's hit lanes unclipped
 # (beam_geometry.cl, bsl_beam_sample_fast), not only where binning proved it
@@ -647,14 +647,13 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
             any_row = VI(-1);
         }}
         if (!BSL_ANY(any_row)) continue;
-        const int row_first = 0, row_last = th - 1;
 {_beam_setup(record)}
         int beam_hit = 0;
-        int y = row_first, c = row_c0[row_first];
-        while (y <= row_last) {{
+        int y = 0, c = row_c0[0];
+        while (y < th) {{
             /* fill the queue a row's run at a time */
             int nq = 0, runs = 0;
-            while (nq < BSL_LANES && y <= row_last) {{
+            while (nq < BSL_LANES && y < th) {{
                 const int left = row_c1[y] - c;
                 const int take = left < BSL_LANES - nq ? left : BSL_LANES - nq;
                 if (take > 0) {{
@@ -665,9 +664,10 @@ def _render_kernel_spans(shader: A.ShaderDecl, kind: ShaderKind, body_src: str,
                     nq += take;
                     c += take;
                 }}
-                if (c >= row_c1[y] && ++y <= row_last)
+                if (c >= row_c1[y] && ++y < th)
                     c = row_c0[y];
             }}
+            if (nq == 0) break;  /* the rows left after a full queue are empty */
             /* the queued pixels' rays; lanes past the queue's end look forward and end
                before the eye: no sample */
             vfloat ax = VF(fx), ay = VF(fy), az = VF(fz), m_entry = VF(0.0f),

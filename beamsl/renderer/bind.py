@@ -353,11 +353,15 @@ def check_renders(shader: Shader) -> None:
                           f"{shader.decl.span.col}")
 
 
-def kernel_layout(options: RenderOptions, cpu: bool = True,
-                  local_bytes: int = 512 << 10) -> str:
-    """The layout ``options`` render with on a device that is (``cpu``) or is not a CPU
-    and has ``local_bytes`` of local memory a work-group: "auto" takes "spans" on a CPU
-    where its tile fits."""
+# (is a CPU, local memory bytes a work-group) of the device a kernel is generated for when
+# none is named (opencl.device_traits): PoCL's CPU device
+POCL_CPU = (True, 512 << 10)
+
+
+def kernel_layout(options: RenderOptions, device: tuple[bool, int] = POCL_CPU) -> str:
+    """The layout ``options`` render with on ``device`` (whether it is a CPU, its local
+    memory a work-group): "auto" takes "spans" on a CPU where its tile fits."""
+    cpu, local_bytes = device
     if not options.binning or options.debug_nan:
         return "blocks"
     need = spans_local_bytes(options.tile, options.lanes)
@@ -371,17 +375,16 @@ def kernel_layout(options: RenderOptions, cpu: bool = True,
 
 
 def kernel_source(shader: Shader, values: Mapping[str, Any], medium: Medium,
-                  options: RenderOptions, cpu: bool = True,
-                  local_bytes: int = 512 << 10) -> KernelSource:
+                  options: RenderOptions, device: tuple[bool, int] = POCL_CPU
+                  ) -> KernelSource:
     """The render kernel for these parameter values (``resolve_params``), medium and
-    options: the one the OpenCL backend builds on a device that is (``cpu``) or is not a
-    CPU, with ``local_bytes`` of local memory (``kernel_layout``)."""
+    options: the one the OpenCL backend builds on ``device`` (``kernel_layout``)."""
     check_renders(shader)
     return shader.kernel(specialisation(shader, values, medium, options), lanes=options.lanes,
                          tile=options.tile, passes=render_passes(options),
                          all_pairs=not options.binning, debug_nan=options.debug_nan,
                          kernel_model=KERNEL_MODELS[options.kernel],
-                         layout=kernel_layout(options, cpu, local_bytes))
+                         layout=kernel_layout(options, device))
 
 
 def opencl_source(shader: Shader, params: Mapping[str, Any] | None = None,
@@ -406,10 +409,9 @@ class Binding:
     def scene(self) -> dict[str, Any]:
         return scene_globals(self.medium, self.options)
 
-    def kernel(self, device: tuple[bool, int] = (True, 512 << 10)) -> KernelSource:
-        """The render kernel for a device that is or is not a CPU, with so many bytes of
-        local memory (``opencl.device_traits``)."""
-        return kernel_source(self.shader, self.values, self.medium, self.options, *device)
+    def kernel(self, device: tuple[bool, int] = POCL_CPU) -> KernelSource:
+        """The render kernel for ``device`` (``opencl.device_traits``)."""
+        return kernel_source(self.shader, self.values, self.medium, self.options, device)
 
     def attributes(self, seg: Any) -> dict[str, np.ndarray]:
         return segment_attributes(self.shader, seg)

@@ -90,9 +90,13 @@ def device_traits(device: str | None = None) -> tuple[bool, int]:
     """Whether the device ``get_context(device)`` picks is a CPU, and its local memory
     per work-group in bytes (the render kernel's layout follows them:
     bind.kernel_layout)."""
-    import pyopencl as cl
     dev = get_context(device).devices[0]
-    return bool(dev.type & cl.device_type.CPU), int(dev.local_mem_size)
+    return _is_cpu(dev), int(dev.local_mem_size)
+
+
+def _is_cpu(dev: Any) -> bool:
+    import pyopencl as cl
+    return bool(dev.type & cl.device_type.CPU)
 
 
 def build_options(ctx: Any) -> list[str]:
@@ -488,9 +492,9 @@ def _upload(ctx: Any, a: np.ndarray) -> Any:
     a = np.ascontiguousarray(a)
     if a.size == 0:
         a = np.zeros(1, dtype=a.dtype)
-    cpu = bool(ctx.devices[0].type & cl.device_type.CPU)
-    return cl.Buffer(ctx, cl.mem_flags.READ_ONLY | (cl.mem_flags.USE_HOST_PTR if cpu else
-                                                    cl.mem_flags.COPY_HOST_PTR), hostbuf=a)
+    mf = cl.mem_flags
+    share = mf.USE_HOST_PTR if _is_cpu(ctx.devices[0]) else mf.COPY_HOST_PTR
+    return cl.Buffer(ctx, mf.READ_ONLY | share, hostbuf=a)
 
 
 def shader_args(ctx: Any, ks: Any, binding: Binding,
