@@ -7,7 +7,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from ..compiler.opencl_kernel import BEAM_ROWS, FAST_BIT, KernelSource
 from . import pocl_cache
 from .beams import Beams
 from .bind import Binding, RenderOptions, RenderResult
-from .binning import beam_wedges, bin_segments
+from .binning import _POS_PAD, _PIXEL_PAD, _REL_PAD, _grid, beam_wedges, bin_segments
 from .camera import Camera
 from .progress import Progress
 from .texture import TextureSet
@@ -111,10 +111,11 @@ def build_options(ctx: Any) -> list[str]:
     return opts
 
 
-def build_program(ctx: Any, source: str) -> Any:
-    """Build (or fetch from the in-process cache) the program for ``source``."""
+def build_program(ctx: Any, source: str, defines: Sequence[str] = ()) -> Any:
+    """Build (or fetch from the in-process cache) the program for ``source``, with
+    ``defines`` (``-DNAME=VALUE``) added to the build options."""
     import pyopencl as cl
-    options = build_options(ctx)
+    options = build_options(ctx) + list(defines)
     key = hashlib.sha256((source + repr(options) + repr(ctx.devices[0].name)).encode()
                          ).hexdigest()
     prg = _PROGRAMS.get(key)
@@ -142,8 +143,12 @@ def pack_beams(seg: Any, ks: KernelSource) -> tuple[np.ndarray, np.ndarray]:
     buf = np.zeros((max(n, 1), ks.beam_stride), dtype=np.float32)
     for lo in range(0, n, _PACK_CHUNK):
         _pack_chunk(seg, ks, buf, lo, min(n, lo + _PACK_CHUNK))
-    ids = np.asarray(seg.beam_id, dtype=np.int32) if n else np.zeros(1, np.int32)
-    return buf, ids
+    return buf, beam_ids(seg)
+
+
+def beam_ids(seg: Any) -> np.ndarray:
+    """The segments' beam ids as the kernel reads them (int32, one zero when empty)."""
+    return np.asarray(seg.beam_id, dtype=np.int32) if len(seg.radius) else np.zeros(1, np.int32)
 
 
 def _pack_chunk(seg: Any, ks: KernelSource, buf: np.ndarray, lo: int, hi: int) -> None:
@@ -170,12 +175,44 @@ def _pack_chunk(seg: Any, ks: KernelSource, buf: np.ndarray, lo: int, hi: int) -
     rows = buf[part]
     for i, name in enumerate(BEAM_ROWS):
         rows[:, i] = cols[name]
+    for r, vals in _attribute_columns(seg, ks, part):
+        rows[:, r] = vals
+
+
+def _attribute_columns(seg: Any, ks: KernelSource, part: slice
+                       ) -> Iterator[tuple[int, np.ndarray]]:
+    """Each attribute row of the records and its float32 values for the segments ``part``
+    (NaN for an attribute the segments lack; a scalar attribute fills every component)."""
+    n = len(seg.radius[part])
     for name, rws in ks.attribute_rows.items():
         vals = seg.attributes.get(name)
-        vals = (np.full(hi - lo, np.nan) if vals is None else
-                np.asarray(vals[part], dtype=np.float32).reshape(hi - lo, -1))
+        vals = (np.full((n, 1), np.nan, np.float32) if vals is None else
+                np.asarray(vals[part], dtype=np.float32).reshape(n, -1))
         for j, r in enumerate(rws):
-            rows[:, r] = vals[:, min(j, vals.shape[1] - 1)]
+            yield r, vals[:, min(j, vals.shape[1] - 1)]
+
+
+def records_on_device(ctx: Any, queue: Any, seg: Any, ks: KernelSource) -> Any:
+    """``pack_beams``'s records (bit for bit), made on the device (runtime/records.cl)
+    into a device buffer of max(N, 1) records."""
+    import pyopencl as cl
+    n = len(seg.radius)
+    out = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, max(n, 1) * ks.beam_stride * 4)
+    if n == 0:
+        return out
+    columns = list(_attribute_columns(seg, ks, slice(0, n)))
+    extra = (np.stack([v for _, v in columns], axis=1) if columns else np.zeros((1, 1), np.float32))
+    rows = np.array([r for r, _ in columns] or [0], np.int32)
+    # held until the kernel is done: a kernel argument does not keep its buffer alive
+    args = [*[_upload(ctx, np.asarray(a, np.float32)) for a in (
+        seg.start, seg.direction, seg.length, seg.radius, seg.power, seg.v0,
+        seg.total_length, seg.beam_start)], np.int32(n), np.int32(ks.beam_stride),
+        _upload(ctx, extra), np.int32(len(columns)), _upload(ctx, rows), out]
+    kern = _setup_kernels(ctx)[2]
+    kern.set_args(*args)
+    cl.enqueue_nd_range_kernel(queue, kern, (-(-n // 64) * 64,), (64,))
+    queue.finish()  # before the inputs' host memory (a CPU device's buffers) is let go
+    return out
 
 
 @dataclass(eq=False)
@@ -282,32 +319,49 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
     tmax = camera.ray_tmax()
     has_depth = camera.depth is not None
     t_b = time.perf_counter()
-    offsets, items, masks, pairs, fast_pairs = _tile_lists(
-        seg, camera, options, tmax if has_depth else None,
-        ks.block if ks.block_masks else None)
+    items_buf = None
+    if device_binning(ctx, options, ks, seg):
+        offsets, items_buf, pairs = bin_on_device(ctx, queue, seg, camera, options.tile,
+                                                  tmax if has_depth else None)
+        items, masks = np.zeros(1, np.int32), np.zeros(1, np.uint64)
+        fast_pairs, items_bytes = 0, 4 * pairs
+    else:
+        offsets, items, masks, pairs, fast_pairs = _tile_lists(
+            seg, camera, options, tmax if has_depth else None,
+            ks.block if ks.block_masks else None)
+        items_bytes = items.nbytes
     bin_s = time.perf_counter() - t_b
     # the kernel works in frame pixels (a crop's rays are its frame's): it runs the crop's
     # tiles of the frame's tile grid, into buffers spanning the frame's rows down to the crop's
     (ox, oy), (FW, FH) = camera.origin, camera.frame_size
     offsets, launch = _frame_tiles(camera, options.tile, offsets)
-    beam_buf, ids = pack_beams(seg, ks)
+    if device_setup(ctx, seg):
+        ids = beam_ids(seg)
+        packed = records_on_device(ctx, queue, seg, ks)
+    else:
+        beam_buf, ids = pack_beams(seg, ks)
+        packed = _upload(ctx, beam_buf)
+    record_bytes = max(len(seg.radius), 1) * ks.beam_stride * 4
     mf = cl.mem_flags
     with np.errstate(over="ignore"):  # ray ends past float32's range: unbounded (inf)
         tmax32 = np.asarray(tmax, dtype=np.float32)
     if has_depth and camera.window is not None:
         tmax32 = np.pad(tmax32, ((oy, 0), (ox, FW - ox - W)))
-    bufs = {"out": cl.Buffer(ctx, mf.WRITE_ONLY, (oy + H) * FW * 3 * 4),
+    # a CPU device writes each render's image into its own host array (_frame_buffer)
+    frame_bytes = 0 if _is_cpu(ctx.devices[0]) else (oy + H) * FW * 3 * 4
+    bufs = {"out": cl.Buffer(ctx, mf.WRITE_ONLY, max(frame_bytes, 4)),
             "depth": _upload(ctx, tmax32.reshape(-1) if has_depth else np.zeros(1, np.float32)),
-            "packed": _upload(ctx, beam_buf),
+            "packed": packed,
             "ids": _upload(ctx, ids), "offsets": _upload(ctx, offsets),
-            "items": _upload(ctx, items), "masks": _upload(ctx, masks),
+            "items": items_buf if items_buf is not None else _upload(ctx, items),
+            "masks": _upload(ctx, masks),
             "lanes": cl.Buffer(ctx, mf.READ_WRITE, (len(offsets) - 1) * ks.items_per_tile * 4)}
     # the pre-pass writes its per-beam values into a working copy of the records; a kernel
     # without one reads them as packed
-    bufs["beams"] = (cl.Buffer(ctx, mf.READ_WRITE, max(beam_buf.nbytes, 4)) if ks.prepass
+    bufs["beams"] = (cl.Buffer(ctx, mf.READ_WRITE, record_bytes) if ks.prepass
                      else bufs["packed"])
-    nbytes = ((1 + ks.prepass) * beam_buf.nbytes + ids.nbytes + items.nbytes + masks.nbytes
-              + (oy + H) * FW * 12)
+    nbytes = ((1 + ks.prepass) * record_bytes + ids.nbytes + items_bytes + masks.nbytes
+              + frame_bytes)
     p = Prepared(ctx, queue, prg, kern, seg, culled, cull_bound, offsets, launch, pairs,
                  fast_pairs, bin_s, build_s, nbytes, bufs)
     if nbytes <= MAX_PREPARED_BYTES:
@@ -344,7 +398,7 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
     (ox, oy), (FW, FH) = camera.origin, camera.frame_size
     tiles_x = -(-FW // options.tile)
     has_depth = camera.depth is not None
-    out = np.zeros((H, FW, 3), dtype=np.float32)
+    out_buf, frame = _frame_buffer(ctx, bufs["out"], oy + H, FW)
     f, r, u = camera.basis()
     nbeam_bytes = int(bufs["packed"].size)
     if len(seg.radius) and ks.prepass:
@@ -353,7 +407,7 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
     extra = shader_args(ctx, ks, binding)
     queue_prepass(p.prg, queue, ks, bufs["beams"], bufs["ids"], len(seg.radius), cam_pos,
                   extra)
-    args: list[Any] = [bufs["out"], np.int32(FW), np.int32(FH), np.int32(tiles_x),
+    args: list[Any] = [out_buf, np.int32(FW), np.int32(FH), np.int32(tiles_x),
                        np.int32(0), bufs["offsets"], bufs["items"], bufs["masks"], bufs["beams"],
                        bufs["ids"], np.int32(len(seg.radius)), bufs["depth"],
                        np.int32(has_depth), *cam_pos,
@@ -373,9 +427,8 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
     cl.enqueue_fill_buffer(queue, bufs["lanes"], np.int32(0), 0, lane_counts.nbytes)
     _launch_in_slices(ctx, queue, kern, p.offsets, ks.items_per_tile, options.progress,
                       p.launch, options.cancel)
-    cl.enqueue_copy(queue, out, bufs["out"], src_offset=oy * FW * 3 * 4)
     cl.enqueue_copy(queue, lane_counts, bufs["lanes"])
-    queue.finish()
+    out = _read_frame(queue, out_buf, frame, oy, H, FW)
     if FW != W:
         out = np.ascontiguousarray(out[:, ox:ox + W])
     t_render = time.perf_counter() - t_r
@@ -393,6 +446,41 @@ def _render_prepared(p: Prepared, reused: bool, binding: Binding, camera: Camera
     if nan_buf is not None:
         stats.update(_nan_report(queue, nan_buf, FW, (ox, oy)))
     return RenderResult(out, stats)
+
+
+def _frame_buffer(ctx: Any, device_out: Any, rows: int, width: int
+                  ) -> tuple[Any, np.ndarray | None]:
+    """The kernel's output buffer for ``rows`` x ``width`` frame pixels and, on a CPU
+    device, the host array it is made on (a fresh one per render, the image returned:
+    no copy); elsewhere the prepared device buffer and None."""
+    import pyopencl as cl
+    if not _is_cpu(ctx.devices[0]):
+        return device_out, None
+    frame = np.zeros((rows, width, 3), np.float32)
+    mf = cl.mem_flags
+    return cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=frame), frame
+
+
+def _read_frame(queue: Any, out_buf: Any, frame: np.ndarray | None, oy: int, h: int,
+                width: int) -> np.ndarray:
+    """Rows oy .. oy + h of the kernel's output (all queued work done first)."""
+    import pyopencl as cl
+    if frame is None:
+        out = np.empty((h, width, 3), np.float32)
+        cl.enqueue_copy(queue, out, out_buf, src_offset=oy * width * 3 * 4)
+        queue.finish()
+        return out
+    mapped, _ = cl.enqueue_map_buffer(queue, out_buf, cl.map_flags.READ, 0, frame.shape,
+                                      frame.dtype, is_blocking=True)
+    try:
+        # the map of a host-pointer buffer is that memory on the CPU devices seen so far;
+        # where it is not, the mapped copy holds the image
+        same = mapped.__array_interface__["data"][0] == frame.__array_interface__["data"][0]
+        rows = frame[oy:] if same else np.array(mapped[oy:])
+    finally:
+        mapped.base.release(queue)
+    queue.finish()
+    return np.ascontiguousarray(rows) if oy else rows
 
 
 def _frame_tiles(camera: Camera, tile: int, offsets: np.ndarray
@@ -482,6 +570,108 @@ def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
         return offsets, items, masks, int(offsets[-1]), fast
     return (np.zeros(ntiles + 1, dtype=np.int32), np.zeros(1, dtype=np.int32), no_masks,
             len(seg.radius) * ntiles, 0)
+
+
+
+# work-items of device binning: enough for the device's cores to share the segments, few
+# enough that their per-tile counts (work-items x tiles) stay small
+_BIN_PER_ITEM = 64
+_BIN_ITEMS_PER_UNIT = 32
+_BIN_COUNT_CELLS = 1 << 24
+
+
+def device_setup(ctx: Any, seg: Any) -> bool:
+    """Whether the device makes the beam records and may bin (runtime/records.cl,
+    binning.cl): float32 segments and float64 on the device (cl_khr_fp64: the host's set-up
+    and bounds are in float64)."""
+    return (all(getattr(seg, k).dtype == np.float32 for k in ("start", "direction", "length",
+                                                             "radius"))
+            and "cl_khr_fp64" in ctx.devices[0].extensions)
+
+
+def device_binning(ctx: Any, options: RenderOptions, ks: KernelSource, seg: Any) -> bool:
+    """Whether this render bins on the device (runtime/binning.cl): ``device_setup``, and
+    the tile lists alone (binning on; no fast flags or block masks, only the host's)."""
+    return (options.binning and not options.fast_path and not ks.block_masks
+            and device_setup(ctx, seg))
+
+
+_SETUP_KERNELS: dict[Any, tuple[Any, Any, Any]] = {}
+
+
+def _setup_kernels(ctx: Any) -> tuple[Any, Any, Any]:
+    """The set-up kernels for ``ctx`` (runtime/binning.cl's two, runtime/records.cl's),
+    built once (a kernel object also keeps pyopencl's generated argument setter)."""
+    import pyopencl as cl
+    from ..compiler.codegen import read_runtime
+    if ctx not in _SETUP_KERNELS:
+        defines = [f"-DBIN_REL_PAD={_REL_PAD!r}", f"-DBIN_POS_PAD={_POS_PAD!r}",
+                   f"-DBIN_PIXEL_PAD={_PIXEL_PAD!r}", f"-DREC_ROWS={len(BEAM_ROWS)}",
+                   *[f"-DREC_{name}={i}" for i, name in enumerate(BEAM_ROWS)]]
+        prg = build_program(ctx, read_runtime("binning.cl") + read_runtime("records.cl"),
+                            defines)
+        _SETUP_KERNELS[ctx] = tuple(cl.Kernel(prg, name) for name in (  # type: ignore[assignment]
+            "bsl_bin_count", "bsl_bin_fill", "bsl_pack_records"))
+    return _SETUP_KERNELS[ctx]
+
+
+def bin_on_device(ctx: Any, queue: Any, seg: Any, camera: Camera, tile: int,
+                  depth_tmax: np.ndarray | None) -> tuple[np.ndarray, Any, int]:
+    """``binning.bin_segments``'s tile lists, computed on the device: the CSR offsets
+    (int32, on the host: launches are sliced by them), a device buffer of the items and
+    the pair count.  The lists equal the host's (tests/test_device_binning.py)."""
+    import pyopencl as cl
+    grid = _grid(camera, tile, depth_tmax)
+    n = len(seg.radius)
+    ntiles = grid.tiles_x * grid.tiles_y
+    dev = ctx.devices[0]
+    units = max(1, int(dev.max_compute_units))
+    groups = max(1, min(-(-n // _BIN_PER_ITEM), _BIN_ITEMS_PER_UNIT * units,
+                        max(1, _BIN_COUNT_CELLS // ntiles)))
+    per = max(1, -(-n // groups))
+    groups = max(1, -(-n // per))
+    count, fill, _ = _setup_kernels(ctx)
+    f, r, t = camera.basis()
+    shift = np.asarray(seg.camera_position, dtype=np.float64) - camera.position
+    k = camera.tan_half_fov
+    (ox, oy), (fw, fh) = camera.origin, camera.frame_size
+    has_far = grid.tile_far is not None
+    mf = cl.mem_flags
+    args: list[Any] = [
+        _upload(ctx, np.asarray(seg.start, np.float32)),
+        _upload(ctx, np.asarray(seg.direction, np.float32)),
+        _upload(ctx, np.asarray(seg.length, np.float32)),
+        _upload(ctx, np.asarray(seg.radius, np.float32)), np.int32(n), np.int32(per),
+        *[np.float64(x) for x in (*shift, *r, *t, *f)], np.float64(k * camera.aspect),
+        np.float64(k), np.float64(fw / 2), np.float64(fh / 2), np.float64(ox), np.float64(oy),
+        np.int32(camera.width), np.int32(camera.height), np.int32(tile),
+        np.int32(grid.tiles_x), np.int32(grid.tiles_y), np.float64(grid.far),
+        *[_upload(ctx, np.asarray(a, np.float64)) for a in (grid.tx_a, grid.tx_b, grid.ty_a,
+                                                           grid.ty_b)],
+        np.int32(has_far),
+        _upload(ctx, np.asarray(grid.tile_far if has_far else np.zeros(1), np.float64))]
+    counts = np.empty((groups, ntiles), np.int32)
+    counts_buf = cl.Buffer(ctx, mf.READ_WRITE, counts.nbytes)
+    count.set_args(*args, counts_buf)
+    cl.enqueue_nd_range_kernel(queue, count, (groups,), (1,))
+    cl.enqueue_copy(queue, counts, counts_buf)
+    queue.finish()
+    per_tile = counts.sum(axis=0, dtype=np.int64)
+    offsets = np.zeros(ntiles + 1, np.int64)
+    np.cumsum(per_tile, out=offsets[1:])
+    total = int(offsets[-1])
+    if total > np.iinfo(np.int32).max:
+        raise BeamslError(f"{total} beam-tile pairs exceed the int32 limit; use larger "
+                          f"tiles or fewer beams", "binning")
+    cursor = np.cumsum(counts, axis=0, dtype=np.int64)
+    cursor -= counts
+    cursor += offsets[None, :-1]
+    cl.enqueue_copy(queue, counts_buf, cursor.astype(np.int32))
+    items = cl.Buffer(ctx, mf.READ_WRITE, max(total, 1) * 4)
+    fill.set_args(*args, counts_buf, items)
+    cl.enqueue_nd_range_kernel(queue, fill, (groups,), (1,))
+    queue.finish()
+    return offsets.astype(np.int32), items, total
 
 
 def _upload(ctx: Any, a: np.ndarray) -> Any:
