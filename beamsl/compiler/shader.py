@@ -2,6 +2,8 @@
 optimised body -> OpenCL C.  ``beamsl.compile`` returns a ``Shader``."""
 from __future__ import annotations
 
+import functools
+
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,8 +79,13 @@ class Shader:
     @property
     def texture_params(self) -> list[str]:
         """The string parameters whose values name textures (``tex(ramp, s)``)."""
+        return list(self._texture_params)
+
+    @functools.cached_property
+    def _texture_params(self) -> tuple[str, ...]:
+        # a checked program is not changed after, and every render asks
         strings = {p.name for p in self.decl.params if p.type_name == "string"}
-        return list(dict.fromkeys(
+        return tuple(dict.fromkeys(
             n.args[0].id for n in A.walk(self.program)
             if isinstance(n, A.Call) and isinstance(n.ref, Overload)
             and n.ref.resource == "texture" and n.args

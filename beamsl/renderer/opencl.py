@@ -316,18 +316,17 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
     queue = cl.CommandQueue(ctx)
     seg, culled, cull_bound = _segments(binding, beams, camera)
     W, H = camera.width, camera.height
-    tmax = camera.ray_tmax()
-    has_depth = camera.depth is not None
+    tmax = camera.ray_tmax() if camera.depth is not None else None
     t_b = time.perf_counter()
     items_buf = None
     if device_binning(ctx, options, ks, seg):
         offsets, items_buf, pairs = bin_on_device(ctx, queue, seg, camera, options.tile,
-                                                  tmax if has_depth else None)
+                                                  tmax)
         items, masks = np.zeros(1, np.int32), np.zeros(1, np.uint64)
         fast_pairs, items_bytes = 0, 4 * pairs
     else:
         offsets, items, masks, pairs, fast_pairs = _tile_lists(
-            seg, camera, options, tmax if has_depth else None,
+            seg, camera, options, tmax,
             ks.block if ks.block_masks else None)
         items_bytes = items.nbytes
     bin_s = time.perf_counter() - t_b
@@ -343,14 +342,16 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
         packed = _upload(ctx, beam_buf)
     record_bytes = max(len(seg.radius), 1) * ks.beam_stride * 4
     mf = cl.mem_flags
-    with np.errstate(over="ignore"):  # ray ends past float32's range: unbounded (inf)
-        tmax32 = np.asarray(tmax, dtype=np.float32)
-    if has_depth and camera.window is not None:
-        tmax32 = np.pad(tmax32, ((oy, 0), (ox, FW - ox - W)))
+    tmax32 = np.zeros(1, np.float32)
+    if tmax is not None:
+        with np.errstate(over="ignore"):  # ray ends past float32's range: unbounded (inf)
+            tmax32 = np.asarray(tmax, dtype=np.float32)
+        if camera.window is not None:
+            tmax32 = np.pad(tmax32, ((oy, 0), (ox, FW - ox - W)))
     # a CPU device writes each render's image into its own host array (_frame_buffer)
     frame_bytes = 0 if _is_cpu(ctx.devices[0]) else (oy + H) * FW * 3 * 4
     bufs = {"out": cl.Buffer(ctx, mf.WRITE_ONLY, max(frame_bytes, 4)),
-            "depth": _upload(ctx, tmax32.reshape(-1) if has_depth else np.zeros(1, np.float32)),
+            "depth": _upload(ctx, tmax32.reshape(-1)),
             "packed": packed,
             "ids": _upload(ctx, ids), "offsets": _upload(ctx, offsets),
             "items": items_buf if items_buf is not None else _upload(ctx, items),
