@@ -23,11 +23,11 @@ from .renderer.beams import Beams, load_beams, save_beams
 from .renderer.camera import Camera
 from .renderer.deduce import Deduced, deduce
 from .renderer.medium import Medium
-from .renderer.render import RenderOptions, RenderResult, render
+from .renderer.render import RenderOptions, RenderResult, render, render_progressive
 
 __version__ = "0.1.0"
 
 __all__ = ["Beams", "BeamslError", "Camera", "CompileError", "Deduced", "Diagnostic",
            "FileAccess", "Medium", "ParamInfo", "RenderOptions", "RenderResult", "Scene", "Shader",
            "compile", "deduce", "generate", "load_beams", "load_scene", "render", "render_frames",
-           "save_beams"]
+           "render_progressive", "save_beams"]

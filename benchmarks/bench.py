@@ -25,7 +25,8 @@ Per row also: hit pairs, evaluated lanes and lane efficiency (beamsl's and the C
 beamsl's binning share and the row's peak memory (every row runs in a child process).
 Also: an interactive-edit loop, the automatic radius's error against a filtered reference,
 
-warm start-up (two fresh processes sharing one PoCL cache: cold, then cache hit),
+warm start-up (two fresh processes sharing one PoCL cache and one bytecode cache: cold,
+then cache hit),
 peak memory of the dense scene (its configurations run in child processes), and whether
 PoCL's compiled kernels use vector registers (objdump on the binaries in $POCL_CACHE_DIR).
 Writes a Markdown report (``--markdown``), the raw numbers (``--json``) and a PNG plot of
@@ -483,10 +484,13 @@ def startup_child(size: tuple[int, int, int]) -> None:
 
 
 def warm_startup(size: tuple[int, int, int]) -> list[dict[str, Any]]:
-    """Two fresh processes sharing an empty PoCL cache: the first builds, the second hits."""
+    """Two fresh processes sharing an empty PoCL cache and an empty bytecode cache (as an
+    installed package has its modules compiled; $PYTHONDONTWRITEBYTECODE, which this
+    sandbox sets, is dropped): the first builds both, the second hits."""
     out = []
     with tempfile.TemporaryDirectory(prefix="beamsl-pocl-") as cache:
-        env = dict(os.environ, POCL_CACHE_DIR=cache)
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env.update(POCL_CACHE_DIR=cache, PYTHONPYCACHEPREFIX=os.path.join(cache, "pyc"))
         for label in ("first process (empty PoCL cache)", "second process (PoCL cache hit)"):
             start = time.perf_counter()
             proc = subprocess.run([sys.executable, "-m", "benchmarks.bench", "--startup-child",
@@ -572,9 +576,25 @@ def edit_loop(size: tuple[int, int, int], repeats: int) -> dict[str, Any]:
         res = beamsl.render(shader, beams, cam, scene.medium, params={"gain": 1.0 + 0.1 * i})
         walls.append(time.perf_counter() - start)
         totals.append(res.stats["total_s"])
+    # the live page's progressive edit (beamsl.io.serve.Session.plan): an estimate from
+    # every n-th beam first, n so that it meets the budget, then the whole image
+    from beamsl.io.serve import MAX_PARTS, PREVIEW_BUDGET_S
+    parts = int(min(MAX_PARTS, max(2, np.ceil(np.median(walls) / PREVIEW_BUDGET_S))))
+    firsts, fulls = [], []
+    for i in range(repeats + 1):  # the first builds nothing but bins both parts
+        start = time.perf_counter()
+        steps = beamsl.render_progressive(shader, beams, cam, scene.medium,
+                                          params={"gain": 1.0 + 0.1 * i}, parts=parts)
+        next(steps)
+        first = time.perf_counter() - start
+        next(steps)
+        if i:
+            firsts.append(first)
+            fulls.append(time.perf_counter() - start)
     return dict(size=f"{width}x{height}, {_count(count)} beams", repeats=repeats,
                 wall_s=float(np.median(walls)), total_s=float(np.median(totals)),
-                min_wall_s=float(min(walls)))
+                min_wall_s=float(min(walls)), parts=parts,
+                first_s=float(np.median(firsts)), progressive_s=float(np.median(fulls)))
 
 
 def auto_radius_accuracy(size: int, samples: int, counts: Sequence[int],
@@ -784,6 +804,12 @@ def report(plan: Plan, rows: list[Row], cold: list[dict[str, Any]],
                          f"{edit['wall_s'] * 1e3:.0f} ms wall ({edit['total_s'] * 1e3:.0f} ms "
                          f"render total, best {edit['min_wall_s'] * 1e3:.0f} ms)",
                          "< 50 ms"])
+            if "first_s" in edit:
+                body.append([f"progressive edit ({edit['size']}): the estimate from every "
+                             f"{edit['parts']}th beam, then the whole image",
+                             f"{edit['first_s'] * 1e3:.0f} ms to the estimate, "
+                             f"{edit['progressive_s'] * 1e3:.0f} ms to the whole image",
+                             "< 50 ms to a first image"])
         second = [x for x in startup if "second" in x["process"]]
         if second:
             body.append([f"start-up: a warm second process to its first image "

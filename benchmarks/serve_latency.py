@@ -5,14 +5,15 @@ each image.
     python -m benchmarks.serve_latency            # 20 edits a row
     python -m benchmarks.serve_latency --edits 5
 
-Rows (each scene at 640x360, preview 160x90):
+Rows (each scene at 640x360):
 
 - ``figure5``: examples/figure5 (40 wide stylised beams, the interactive ``gain``);
 - ``spot 2e4``: examples/spot_fog (20 000 beams) with the physical shader plus an
   interactive ``gain`` (``ft = gain * ft``).
 
-Columns: an ``interactive`` slider edit to the preview image and to the full image (no
-rebuild); a baked (not interactive) parameter edit to the full image (a new kernel: the
+Columns: an ``interactive`` slider edit to its first image (the session's plan: the full
+image, an estimate from every n-th beam or a preview at 1/n size, whichever meets its 50 ms
+budget; which one is printed) and to the full image (no rebuild); a baked (not interactive) parameter edit to the full image (a new kernel: the
 OpenCL build included); a source edit to its diagnostics (``compiled``, the front end
 only) and to the full image (front end, code generation and a PoCL build: each edit
 changes a constant, so no cache hides the build).  Medians of ``--edits`` edits, each
@@ -75,11 +76,24 @@ async def _until(ws: Any, want: str) -> float:
                 return time.perf_counter()
 
 
+async def _first_image(ws: Any) -> tuple[float, dict[str, Any]]:
+    """Receive until an image; its arrival time and header."""
+    while True:
+        msg = await ws.receive(timeout=120)
+        if isinstance(msg.data, bytes):
+            n = struct.unpack(">I", msg.data[:4])[0]
+            return time.perf_counter(), json.loads(msg.data[4:4 + n])
+        data = json.loads(msg.data)
+        if data["type"] == "error":
+            raise RuntimeError(data["message"])
+
+
 async def _row(scene: Path, live: str, baked: str, anchor: str, edits: int,
-               stamp: int) -> dict[str, float]:
+               stamp: int) -> tuple[dict[str, float], str]:
     session = Session(scene)
-    cols: dict[str, list[float]] = {"preview": [], "full": [], "baked": [], "compiled": [],
+    cols: dict[str, list[float]] = {"first": [], "full": [], "baked": [], "compiled": [],
                                     "source": []}
+    first = ""
     async with TestClient(TestServer(create_app(session), host="127.0.0.1", port=0)) as c:
         ws = await c.ws_connect("/ws")
         await ws.send_json({"type": "render"})
@@ -87,8 +101,13 @@ async def _row(scene: Path, live: str, baked: str, anchor: str, edits: int,
         for i in range(edits):
             t0 = time.perf_counter()
             await ws.send_json({"type": "params", "values": {live: 1.0 + 0.1 * (i % 7)}})
-            cols["preview"].append(await _until(ws, "preview") - t0)
-            cols["full"].append(await _until(ws, "full") - t0)
+            t1, head = await _first_image(ws)
+            cols["first"].append(t1 - t0)
+            plan = session.plan(session.snapshot())
+            first = (f"{head['level']} 1/{plan[0][1]}" if head["level"] != "full" else "full")
+            if head["level"] != "full":
+                t1 = await _until(ws, "full")
+            cols["full"].append(t1 - t0)
         for i in range(edits):
             t0 = time.perf_counter()
             await ws.send_json({"type": "params",
@@ -104,7 +123,7 @@ async def _row(scene: Path, live: str, baked: str, anchor: str, edits: int,
             cols["compiled"].append(await _until(ws, "compiled") - t0)
             cols["source"].append(await _until(ws, "full") - t0)
         await ws.close()
-    return {k: statistics.median(v) * 1e3 for k, v in cols.items()}
+    return {k: statistics.median(v) * 1e3 for k, v in cols.items()}, first
 
 
 def main() -> None:
@@ -115,14 +134,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         rows = [(label, asyncio.run(_row(scene, live, baked, anchor, args.edits, stamp)))
                 for label, scene, live, baked, anchor in _scenes(Path(tmp))]
-    head = ("scene", "slider->preview", "slider->full", "baked param->full",
+    head = ("scene", "slider->first image", "slider->full", "baked param->full",
             "source->diagnostics", "source->full")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
-    for label, r in rows:
-        print(f"| {label} | " + " | ".join(f"{r[k]:.0f} ms" for k in
-                                           ("preview", "full", "baked", "compiled", "source"))
-              + " |")
+    for label, (r, first) in rows:
+        print(f"| {label} | {r['first']:.0f} ms ({first}) | " + " | ".join(
+            f"{r[k]:.0f} ms" for k in ("full", "baked", "compiled", "source")) + " |")
 
 
 if __name__ == "__main__":

@@ -151,3 +151,16 @@ def test_device_binning_takes_only_the_plain_lists() -> None:
     assert opencl.device_binning(ctx, beamsl.RenderOptions(), ks, seg) == has_fp64
     assert not opencl.device_binning(ctx, beamsl.RenderOptions(fast_path=True), ks, seg)
     assert not opencl.device_binning(ctx, beamsl.RenderOptions(binning=False), ks, seg)
+
+
+def test_device_tile_lists_with_a_gpus_work_split(device: tuple[Any, Any],
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The split a GPU takes (short runs of segments, many work-items, the runtime's
+    group size), run here: the same lists."""
+    monkeypatch.setattr(opencl, "_is_cpu", lambda dev: False)
+    cam = CAMERAS["depth"]
+    seg = wide_beams().segments(cam.position)
+    host = bin_segments(seg, cam, tile=32, depth_tmax=cam.ray_tmax())
+    offsets, items = device_lists(device, seg, cam, 32, cam.ray_tmax())
+    assert np.array_equal(offsets, host.tile_offsets)
+    assert np.array_equal(items, host.tile_items)

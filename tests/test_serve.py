@@ -81,7 +81,7 @@ def pixels(png: bytes, tmp: Path) -> np.ndarray:
 
 
 def test_page_assets_and_state(scene_dir: Path) -> None:
-    session = Session(scene_dir / "scene.json")
+    session = Session(scene_dir / "scene.json", preview_budget_s=None)
 
     async def body(client: TestClient) -> None:
         r = await client.get("/")
@@ -143,7 +143,7 @@ def test_widgets_follow_types_and_metadata(tmp_path: Path) -> None:
 
 
 def test_interactive_slider_renders_without_a_rebuild(scene_dir: Path, tmp_path: Path) -> None:
-    session = Session(scene_dir / "scene.json")
+    session = Session(scene_dir / "scene.json", preview_budget_s=None)
 
     async def body(client: TestClient) -> None:
         ws = await client.ws_connect("/ws")
@@ -179,7 +179,7 @@ def test_interactive_slider_renders_without_a_rebuild(scene_dir: Path, tmp_path:
 
 
 def test_a_stale_render_is_dropped(scene_dir: Path) -> None:
-    session = Session(scene_dir / "scene.json")
+    session = Session(scene_dir / "scene.json", preview_budget_s=None)
 
     async def body(client: TestClient) -> list[tuple[dict, bytes]]:
         ws = await client.ws_connect("/ws")
@@ -207,7 +207,7 @@ def test_a_stale_render_is_dropped(scene_dir: Path) -> None:
 
 
 def test_source_error_keeps_the_text_and_the_fix_renders(scene_dir: Path) -> None:
-    session = Session(scene_dir / "scene.json")
+    session = Session(scene_dir / "scene.json", preview_budget_s=None)
     good = session.source
     bad = good.replace("noise(v", "nois(v")
 
@@ -250,7 +250,7 @@ def test_save_writes_both_files_atomically_and_round_trips(scene_dir: Path,
                                                            monkeypatch) -> None:
     scene_file, shader_file = scene_dir / "scene.json", scene_dir / "stylised.bsl"
     before = scene_file.read_text()
-    session = Session(scene_file)
+    session = Session(scene_file, preview_budget_s=None)
     edited = session.source.replace("overall gain", "overall brightness")
 
     async def body(client: TestClient) -> None:
@@ -326,7 +326,7 @@ def test_paths_outside_the_scene_are_refused(scene_dir: Path, tmp_path: Path) ->
     secret.write_text("secret")
     (scene_dir / "link.bsl").symlink_to(secret)
     (scene_dir / "notes.txt").write_text("not one of the scene's files")
-    session = Session(scene_dir / "scene.json")
+    session = Session(scene_dir / "scene.json", preview_budget_s=None)
 
     async def body(client: TestClient) -> None:
         port = client.server.port
@@ -360,7 +360,7 @@ def test_paths_outside_the_scene_are_refused(scene_dir: Path, tmp_path: Path) ->
 
 def test_unexpected_errors_become_one_short_line(scene_dir: Path, monkeypatch,
                                                   caplog) -> None:
-    session = Session(scene_dir / "scene.json")
+    session = Session(scene_dir / "scene.json", preview_budget_s=None)
 
     def broken(*a: Any) -> Any:
         raise RuntimeError("boom in the renderer")

@@ -61,10 +61,18 @@ from ..base.inputs import MAX_SCENE_BYTES, MAX_SOURCE_BYTES, read_limited
 from ..compiler.shader import Shader, compile as bsl_compile
 from ..lang.types import Type
 from ..renderer.bind import kernel_source, resolve_params
+from ..renderer.render import progressive_parts
 from .scene import Scene, load_scene, parse_scene_text
 
-PREVIEW_DIVISOR = 4  # the first image of every edit: 1/4 of the width and height
-LEVELS = ("preview", "full")
+PREVIEW_DIVISOR = 4  # the first image of an edit before a full one is timed: 1/4 size
+PREVIEW_DIVISORS = (2, 4, 8)
+# an edit's first image within this: the last full image's time says which plan meets it
+PREVIEW_BUDGET_S = 0.05
+PROGRESSIVE_MIN_BEAMS = 1000  # fewer, and an estimate from a part of them looks wrong
+MAX_PARTS = 16
+# "preview": the image at 1/n size; "estimate": every n-th beam at full size, the "full"
+# image that follows adding the rest (beamsl.renderer.render.render_progressive)
+LEVELS = ("preview", "estimate", "full")
 
 
 @dataclass(frozen=True)
@@ -94,9 +102,16 @@ class Session:
     (width, height) instead of the camera's).  Mutated from one thread (the server's event
     loop); ``render`` may run in another on a ``snapshot``."""
 
-    def __init__(self, path: str | Path, size: tuple[int, int] | None = None) -> None:
+    def __init__(self, path: str | Path, size: tuple[int, int] | None = None,
+                 preview_budget_s: float | None = PREVIEW_BUDGET_S) -> None:
         self.path = Path(path).absolute()
         self.size = size
+        # None: every edit sends the 1/PREVIEW_DIVISOR preview, then the full image
+        self.preview_budget_s = preview_budget_s
+        self.full_s: float | None = None  # the last full image's render time
+        # the last estimate: its scene, image (of its beams alone), the other beams and
+        # its render time, for the full image that follows it
+        self._part: tuple[Scene, np.ndarray, Any, float] | None = None
         text = self._scene_text()
         data = parse_scene_text(text, str(self.path))
         self.scene: Scene = load_scene(self.path, {"size": size} if size else None)
@@ -213,16 +228,34 @@ class Session:
         ``self.scene``, never change it)."""
         return self.scene
 
-    def render(self, scene: Scene, level: str, cancel: threading.Event | None = None
-               ) -> Frame:
-        """Render ``scene`` at ``level`` (``preview``: 1/PREVIEW_DIVISOR size; ``full``);
-        once ``cancel`` is set the render stops with RenderCancelled."""
+    def plan(self, scene: Scene) -> list[tuple[str, int]]:
+        """The images an edit of ``scene`` sends, in order: (level, n).  The first must
+        come within ``preview_budget_s``, predicted from the last full image's time: the
+        full image alone when it fits; else, with enough beams and no surfaces (whose
+        light is not split by beams), an estimate from every n-th beam, n chosen so that
+        it fits; else a preview at 1/n size that fits.  Before a full image is timed (or
+        with no budget): the 1/PREVIEW_DIVISOR preview."""
+        budget, full_s = self.preview_budget_s, self.full_s
+        if budget is None or full_s is None:
+            return [("preview", PREVIEW_DIVISOR), ("full", 1)]
+        if full_s <= budget:
+            return [("full", 1)]
+        need = full_s / max(budget, 1e-9)
+        if len(scene.beams) >= PROGRESSIVE_MIN_BEAMS and scene.occluders is None:
+            return [("estimate", int(min(MAX_PARTS, max(2, np.ceil(need))))), ("full", 1)]
+        div = next((d for d in PREVIEW_DIVISORS if d * d >= need), PREVIEW_DIVISORS[-1])
+        return [("preview", div), ("full", 1)]
+
+    def render(self, scene: Scene, level: str, cancel: threading.Event | None = None,
+               n: int = PREVIEW_DIVISOR) -> Frame:
+        """Render ``scene`` at ``level``: ``preview`` at 1/n size, ``estimate`` from every
+        n-th beam (the ``full`` render of the same scene after it adds the rest), or
+        ``full``; once ``cancel`` is set the render stops with RenderCancelled."""
         if level not in LEVELS:
-            raise BeamslError(f"unknown level {level!r} (preview or full)")
+            raise BeamslError(f"unknown level {level!r} ({', '.join(LEVELS)})")
         cam = scene.camera
         if level == "preview":
-            cam = cam.with_size(max(1, cam.width // PREVIEW_DIVISOR),
-                                max(1, cam.height // PREVIEW_DIVISOR))
+            cam = cam.with_size(max(1, cam.width // n), max(1, cam.height // n))
             scene = dataclasses.replace(scene, camera=cam)
         t0 = time.perf_counter()
         ks = kernel_source(scene.shader, resolve_params(scene.shader, scene.params),
@@ -233,9 +266,23 @@ class Session:
             if built:
                 self._kernels.add(key)
                 self.builds += 1
-        image = scene.render(cancel=cancel).image
-        return Frame(encode_png(image), cam.width, cam.height, level,
-                     time.perf_counter() - t0, built)
+            part, self._part = self._part, None
+        if level == "estimate":
+            first, rest = progressive_parts(scene.beams, n)
+            got = dataclasses.replace(scene, beams=first).render(cancel=cancel).image
+            image = got * np.float32(len(scene.beams) / max(len(first), 1))
+            with self._lock:
+                self._part = (scene, got, rest, time.perf_counter() - t0)
+        elif level == "full" and part is not None and part[0] is scene:
+            # the estimate's beams are rendered: add the rest's
+            image = part[1] + dataclasses.replace(scene, beams=part[2]).render(
+                cancel=cancel).image
+        else:
+            image = scene.render(cancel=cancel).image
+        render_s = time.perf_counter() - t0
+        if level == "full":
+            self.full_s = render_s + (part[3] if part is not None and part[0] is scene else 0.0)
+        return Frame(encode_png(image), cam.width, cam.height, level, render_s, built)
 
     # -- saving -------------------------------------------------------------------------
 
@@ -603,13 +650,13 @@ class _Page:
             await self.wake.wait()
             self.wake.clear()
             seq, scene = self.seq, self.session.snapshot()
-            for level in LEVELS:
+            for level, n in self.session.plan(scene):
                 if seq != self.seq:
                     break
                 self.cancel = threading.Event()
                 try:
                     frame = await loop.run_in_executor(self.executor, self.session.render,
-                                                       scene, level, self.cancel)
+                                                       scene, level, self.cancel, n)
                 except RenderCancelled:
                     self.cancelled += 1
                     break

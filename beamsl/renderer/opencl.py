@@ -575,9 +575,9 @@ def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
 
 
 # work-items of device binning: enough for the device's cores to share the segments, few
-# enough that their per-tile counts (work-items x tiles) stay small
-_BIN_PER_ITEM = 64
-_BIN_ITEMS_PER_UNIT = 32
+# enough that their per-tile counts (work-items x tiles) stay small; (segments per item at
+# least, items per compute unit at most) on a CPU, and on a GPU (many threads a unit)
+_BIN_SHARE = {True: (64, 32), False: (8, 2048)}
 _BIN_COUNT_CELLS = 1 << 24
 
 
@@ -627,8 +627,11 @@ def bin_on_device(ctx: Any, queue: Any, seg: Any, camera: Camera, tile: int,
     ntiles = grid.tiles_x * grid.tiles_y
     dev = ctx.devices[0]
     units = max(1, int(dev.max_compute_units))
-    groups = max(1, min(-(-n // _BIN_PER_ITEM), _BIN_ITEMS_PER_UNIT * units,
-                        max(1, _BIN_COUNT_CELLS // ntiles)))
+    cpu = _is_cpu(dev)
+    per_item, per_unit = _BIN_SHARE[cpu]
+    groups = max(1, min(-(-n // per_item), per_unit * units, max(1, _BIN_COUNT_CELLS // ntiles)))
+    # a CPU runs each item as its own task; a GPU groups them as it likes
+    local = (1,) if cpu else None
     per = max(1, -(-n // groups))
     groups = max(1, -(-n // per))
     count, fill, _ = _setup_kernels(ctx)
@@ -654,7 +657,7 @@ def bin_on_device(ctx: Any, queue: Any, seg: Any, camera: Camera, tile: int,
     counts = np.empty((groups, ntiles), np.int32)
     counts_buf = cl.Buffer(ctx, mf.READ_WRITE, counts.nbytes)
     count.set_args(*args, counts_buf)
-    cl.enqueue_nd_range_kernel(queue, count, (groups,), (1,))
+    cl.enqueue_nd_range_kernel(queue, count, (groups,), local)
     cl.enqueue_copy(queue, counts, counts_buf)
     queue.finish()
     per_tile = counts.sum(axis=0, dtype=np.int64)
@@ -670,7 +673,7 @@ def bin_on_device(ctx: Any, queue: Any, seg: Any, camera: Camera, tile: int,
     cl.enqueue_copy(queue, counts_buf, cursor.astype(np.int32))
     items = cl.Buffer(ctx, mf.READ_WRITE, max(total, 1) * 4)
     fill.set_args(*args, counts_buf, items)
-    cl.enqueue_nd_range_kernel(queue, fill, (groups,), (1,))
+    cl.enqueue_nd_range_kernel(queue, fill, (groups,), local)
     queue.finish()
     return offsets.astype(np.int32), items, total
 

@@ -3,8 +3,12 @@ kernel (``backend="opencl"``, ``opencl``) or the float64 reference interpreter
 (``backend="interp"``, ``interpreted``)."""
 from __future__ import annotations
 
+import dataclasses
 import os
-from typing import Any, Mapping
+import time
+from typing import Any, Iterator, Mapping
+
+import numpy as np
 
 from ..base.diagnostics import BeamslError
 from ..base.inputs import UNCONFINED, FileAccess
@@ -54,6 +58,51 @@ def render(shader: Shader, beams: Beams, camera: Camera, medium: Medium | None =
                     options.filter_stddev, s).astype(dtype)
     stats = {**res.stats, "filter": options.filter, "samples": s}
     return RenderResult(image, stats, res.layers)
+
+
+def progressive_parts(beams: Beams, parts: int) -> tuple[Beams, Beams]:
+    """``beams`` split for a progressive render: every ``parts``-th beam, and the rest.
+    Default curve ids are made explicit first, so each beam keeps its ``beamID``."""
+    if isinstance(parts, bool) or not isinstance(parts, (int, np.integer)) or parts < 2:
+        raise BeamslError(f"'parts' must be a whole number >= 2, got {parts!r}")
+    c = beams.curves
+    if c is not None and c.beam_id is None:
+        ids = beams.n_straight + np.arange(len(c), dtype=np.int64)
+        beams = dataclasses.replace(beams, curves=dataclasses.replace(c, beam_id=ids))
+    first = np.zeros(len(beams), bool)
+    first[::int(parts)] = True
+    return beams.subset(first), beams.subset(~first)
+
+
+def render_progressive(shader: Shader, beams: Beams, camera: Camera,
+                       medium: Medium | None = None, params: Mapping[str, Any] | None = None,
+                       textures: Mapping[str, Any] | None = None,
+                       options: RenderOptions | None = None, backend: str = "opencl", *,
+                       parts: int = 4, access: FileAccess = UNCONFINED,
+                       base_dir: str | os.PathLike[str] | None = None
+                       ) -> Iterator[RenderResult]:
+    """``render`` in two steps, for an interactive edit: first an estimate from every
+    ``parts``-th beam (its image times ``parts``; ``stats["estimate"]`` True), then the
+    whole image, that estimate's beams plus the rest's (the render of all beams, but for
+    the order of float32 sums).  Each step's prepared render is kept (opencl.prepare), so
+    the next edit reuses both."""
+    first, rest = progressive_parts(beams, parts)
+    kw: dict[str, Any] = dict(medium=medium, params=params, textures=textures,
+                              options=options, backend=backend, access=access,
+                              base_dir=base_dir)
+    t0 = time.perf_counter()
+    a = render(shader, first, camera, **kw)
+    scale = np.asarray(len(beams) / max(len(first), 1), dtype=a.image.dtype)
+    yield RenderResult(a.image * scale, {**a.stats, "estimate": True, "parts": int(parts),
+                                         "beams_used": len(first),
+                                         "wall_s": time.perf_counter() - t0})
+    b = render(shader, rest, camera, **kw)
+    yield RenderResult(a.image + b.image,
+                       {**b.stats, "estimate": False, "parts": int(parts),
+                        "beams_used": len(first) + len(rest),
+                        "pairs": a.stats.get("pairs", 0) + b.stats.get("pairs", 0),
+                        "render_s": a.stats.get("render_s", 0.0) + b.stats.get("render_s", 0.0),
+                        "wall_s": time.perf_counter() - t0})
 
 
 def _backend(binding: Binding, beams: Beams, camera: Camera, backend: str) -> RenderResult:
