@@ -578,8 +578,8 @@ def edit_loop(size: tuple[int, int, int], repeats: int) -> dict[str, Any]:
         totals.append(res.stats["total_s"])
     # the live page's progressive edit (beamsl.io.serve.Session.plan): an estimate from
     # every n-th beam first, n so that it meets the budget, then the whole image
-    from beamsl.io.serve import MAX_PARTS, PREVIEW_BUDGET_S
-    parts = int(min(MAX_PARTS, max(2, np.ceil(np.median(walls) / PREVIEW_BUDGET_S))))
+    from beamsl.io.serve import PREVIEW_BUDGET_S, estimate_parts
+    parts = estimate_parts(float(np.median(walls)), PREVIEW_BUDGET_S)
     firsts, fulls = [], []
     for i in range(repeats + 1):  # the first builds nothing but bins both parts
         start = time.perf_counter()

@@ -108,8 +108,8 @@ def test_the_plan_meets_the_budget(spot_scene: Path) -> None:
     assert session.plan(scene) == [("preview", PREVIEW_DIVISOR), ("full", 1)]
     session.full_s = 0.03
     assert session.plan(scene) == [("full", 1)]
-    session.full_s = 0.114     # an estimate from every third beam takes ~38 ms
-    assert session.plan(scene) == [("estimate", 3), ("full", 1)]
+    session.full_s = 0.114     # every fourth beam: ~29 ms, within 3/4 of the budget
+    assert session.plan(scene) == [("estimate", 4), ("full", 1)]
     session.full_s = 5.0
     assert session.plan(scene) == [("estimate", 16), ("full", 1)]
     few = dataclasses.replace(scene, beams=scene.beams.subset(np.arange(500)))

@@ -70,9 +70,17 @@ PREVIEW_DIVISORS = (2, 4, 8)
 PREVIEW_BUDGET_S = 0.05
 PROGRESSIVE_MIN_BEAMS = 1000  # fewer, and an estimate from a part of them looks wrong
 MAX_PARTS = 16
+BUDGET_MARGIN = 0.75  # a smaller image's time is not quite its share (launches, PNG)
 # "preview": the image at 1/n size; "estimate": every n-th beam at full size, the "full"
 # image that follows adding the rest (beamsl.renderer.render.render_progressive)
 LEVELS = ("preview", "estimate", "full")
+
+
+def estimate_parts(full_s: float, budget_s: float) -> int:
+    """Every how many beams an edit's estimate takes for it to come within ``budget_s``,
+    the full image taking ``full_s`` (2 to MAX_PARTS)."""
+    need = full_s / max(budget_s * BUDGET_MARGIN, 1e-9)
+    return int(min(MAX_PARTS, max(2, np.ceil(need))))
 
 
 @dataclass(frozen=True)
@@ -240,9 +248,9 @@ class Session:
             return [("preview", PREVIEW_DIVISOR), ("full", 1)]
         if full_s <= budget:
             return [("full", 1)]
-        need = full_s / max(budget, 1e-9)
         if len(scene.beams) >= PROGRESSIVE_MIN_BEAMS and scene.occluders is None:
-            return [("estimate", int(min(MAX_PARTS, max(2, np.ceil(need))))), ("full", 1)]
+            return [("estimate", estimate_parts(full_s, budget)), ("full", 1)]
+        need = full_s / max(budget * BUDGET_MARGIN, 1e-9)
         div = next((d for d in PREVIEW_DIVISORS if d * d >= need), PREVIEW_DIVISORS[-1])
         return [("preview", div), ("full", 1)]
 
