@@ -117,6 +117,9 @@ class Session:
         # None: every edit sends the 1/PREVIEW_DIVISOR preview, then the full image
         self.preview_budget_s = preview_budget_s
         self.full_s: float | None = None  # the last full image's render time
+        self.encode_s = 0.0                # and its PNG's
+        # the last estimate's split of the beams: (beams, n, every n-th, the rest)
+        self._split: tuple[Any, int, Any, Any] | None = None
         # the last estimate: its scene, image (of its beams alone), the other beams and
         # its render time, for the full image that follows it
         self._part: tuple[Scene, np.ndarray, Any, float] | None = None
@@ -243,14 +246,16 @@ class Session:
         light is not split by beams), an estimate from every n-th beam, n chosen so that
         it fits; else a preview at 1/n size that fits.  Before a full image is timed (or
         with no budget): the 1/PREVIEW_DIVISOR preview."""
-        budget, full_s = self.preview_budget_s, self.full_s
+        budget, full_s, png_s = self.preview_budget_s, self.full_s, self.encode_s
         if budget is None or full_s is None:
             return [("preview", PREVIEW_DIVISOR), ("full", 1)]
-        if full_s <= budget:
+        if full_s + png_s <= budget:
             return [("full", 1)]
         if len(scene.beams) >= PROGRESSIVE_MIN_BEAMS and scene.occluders is None:
-            return [("estimate", estimate_parts(full_s, budget)), ("full", 1)]
-        need = full_s / max(budget * BUDGET_MARGIN, 1e-9)
+            # the estimate is full size: its PNG takes what the full image's did
+            parts = estimate_parts(full_s, max(budget - png_s, budget / 4))
+            return [("estimate", parts), ("full", 1)]
+        need = (full_s + png_s) / max(budget * BUDGET_MARGIN, 1e-9)
         div = next((d for d in PREVIEW_DIVISORS if d * d >= need), PREVIEW_DIVISORS[-1])
         return [("preview", div), ("full", 1)]
 
@@ -276,7 +281,13 @@ class Session:
                 self.builds += 1
             part, self._part = self._part, None
         if level == "estimate":
-            first, rest = progressive_parts(scene.beams, n)
+            with self._lock:
+                split = self._split
+            if split is None or split[0] is not scene.beams or split[1] != n:
+                split = (scene.beams, n, *progressive_parts(scene.beams, n))
+                with self._lock:
+                    self._split = split
+            first, rest = split[2], split[3]
             got = dataclasses.replace(scene, beams=first).render(cancel=cancel).image
             image = got * np.float32(len(scene.beams) / max(len(first), 1))
             with self._lock:
@@ -288,9 +299,12 @@ class Session:
         else:
             image = scene.render(cancel=cancel).image
         render_s = time.perf_counter() - t0
+        t_png = time.perf_counter()
+        png = encode_png(image)
         if level == "full":
             self.full_s = render_s + (part[3] if part is not None and part[0] is scene else 0.0)
-        return Frame(encode_png(image), cam.width, cam.height, level, render_s, built)
+            self.encode_s = time.perf_counter() - t_png
+        return Frame(png, cam.width, cam.height, level, render_s, built)
 
     # -- saving -------------------------------------------------------------------------
 
