@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any, Collection, Iterator, Mapping
 
 import numpy as np
-from jsonschema.exceptions import best_match
 
 from ..base.diagnostics import BeamslError
 from ..base.inputs import MAX_SCENE_BYTES, UNCONFINED, FileAccess, read_limited, shown_path
@@ -399,6 +398,7 @@ def validate_scene(data: Any, where: str = "<scene>") -> None:
 
 def _validate(data: Any, where: str, overridden: Mapping[str, str] = {}) -> None:
     """Check plain scene data against the schema; the most relevant error is raised."""
+    from jsonschema.exceptions import best_match
     err = best_match(validator().iter_errors(data))
     if err is not None:
         path, message = _schema_message(err)

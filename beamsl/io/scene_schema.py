@@ -13,8 +13,6 @@ import math
 import numbers
 from typing import Any, Iterator
 
-import jsonschema
-from jsonschema import Draft202012Validator
 
 from ..base.images import FORMATS
 from ..compiler.opencl_kernel import BLOCKS
@@ -494,23 +492,17 @@ def _is_integer(checker: Any, x: Any) -> bool:
     return isinstance(x, numbers.Integral) or float(x).is_integer()
 
 
-_TYPES = Draft202012Validator.TYPE_CHECKER.redefine_many(
-    {"number": _is_number, "integer": _is_integer})
-_FORMATS = jsonschema.FormatChecker(())
 _BAD_CHARS = {*range(0x20), 0x7F, *range(0xD800, 0xE000)}
 
 
-@_FORMATS.checks("text")
 def _is_text(x: object) -> bool:
     return not isinstance(x, str) or not any(ord(c) in _BAD_CHARS for c in x)
 
 
-@_FORMATS.checks("path")
 def _is_path(x: object) -> bool:
     return not isinstance(x, str) or (0 < len(x) <= MAX_PATH and _is_text(x))
 
 
-@_FORMATS.checks("image-path")
 def _is_image_path(x: object) -> bool:
     if not isinstance(x, str):
         return True
@@ -518,19 +510,27 @@ def _is_image_path(x: object) -> bool:
     return _is_path(x) and dot > 0 and x[dot:].lower() in FORMATS and "/" not in x[dot:]
 
 
+_FORMAT_CHECKS = {"text": _is_text, "path": _is_path, "image-path": _is_image_path}
 FORMAT_WORDS = {
     "text": "text without control characters",
     "path": f"a file name (1 to {MAX_PATH} characters, no control characters)",
     "image-path": "an image file name ending in " + ", ".join(sorted(FORMATS)),
 }
 
-SceneValidator = jsonschema.validators.extend(Draft202012Validator, type_checker=_TYPES)
-
 
 @functools.lru_cache(maxsize=1)
 def validator() -> Any:
-    """A validator of SCENE_SCHEMA with beamsl's number and format rules."""
-    return SceneValidator(SCENE_SCHEMA, format_checker=_FORMATS)
+    """A validator of SCENE_SCHEMA with beamsl's number and format rules (jsonschema is
+    imported here: a render that reads no scene file does not pay its import)."""
+    import jsonschema
+    from jsonschema import Draft202012Validator
+    types = Draft202012Validator.TYPE_CHECKER.redefine_many(
+        {"number": _is_number, "integer": _is_integer})
+    formats = jsonschema.FormatChecker(())
+    for name, check in _FORMAT_CHECKS.items():
+        formats.checks(name)(check)
+    scene_validator = jsonschema.validators.extend(Draft202012Validator, type_checker=types)
+    return scene_validator(SCENE_SCHEMA, format_checker=formats)
 
 
 # -- words -------------------------------------------------------------------------------
