@@ -164,3 +164,15 @@ def test_device_tile_lists_with_a_gpus_work_split(device: tuple[Any, Any],
     offsets, items = device_lists(device, seg, cam, 32, cam.ray_tmax())
     assert np.array_equal(offsets, host.tile_offsets)
     assert np.array_equal(items, host.tile_items)
+
+
+def test_device_tile_lists_beyond_a_buffer_are_refused(device: tuple[Any, Any],
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """More pairs than the device holds in one buffer: a clear error, no traceback."""
+    from beamsl.base.diagnostics import BeamslError
+    ctx, queue = device
+    monkeypatch.setattr(opencl, "max_buffer_bytes", lambda dev: 4000)
+    cam = CAMERAS["wide"]
+    seg = wide_beams().segments(cam.position)
+    with pytest.raises(BeamslError, match="pairs need .* in one buffer"):
+        opencl.bin_on_device(ctx, queue, seg, cam, 32, None)

@@ -61,7 +61,7 @@ from ..base.inputs import MAX_SCENE_BYTES, MAX_SOURCE_BYTES, read_limited
 from ..compiler.shader import Shader, compile as bsl_compile
 from ..lang.types import Type
 from ..renderer.bind import kernel_source, resolve_params
-from ..renderer.render import progressive_parts
+from ..renderer.render import estimate_image, progressive_parts
 from .scene import Scene, load_scene, parse_scene_text
 
 PREVIEW_DIVISOR = 4  # the first image of an edit before a full one is timed: 1/4 size
@@ -281,6 +281,9 @@ class Session:
                 self.builds += 1
             part, self._part = self._part, None
         if level == "estimate":
+            if scene.occluders is not None:  # their surfaces' light is not split by beams
+                raise BeamslError("an estimate from part of the beams needs a scene "
+                                  "without occluders")
             with self._lock:
                 split = self._split
             if split is None or split[0] is not scene.beams or split[1] != n:
@@ -289,7 +292,7 @@ class Session:
                     self._split = split
             first, rest = split[2], split[3]
             got = dataclasses.replace(scene, beams=first).render(cancel=cancel).image
-            image = got * np.float32(len(scene.beams) / max(len(first), 1))
+            image = estimate_image(got, len(scene.beams), len(first))
             with self._lock:
                 self._part = (scene, got, rest, time.perf_counter() - t0)
         elif level == "full" and part is not None and part[0] is scene:

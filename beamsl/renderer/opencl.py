@@ -17,6 +17,7 @@ from ..compiler.opencl_kernel import BEAM_ROWS, FAST_BIT, KernelSource
 from . import pocl_cache
 from .beams import Beams
 from .bind import Binding, RenderOptions, RenderResult
+from .budget import format_bytes
 from .binning import _POS_PAD, _PIXEL_PAD, _REL_PAD, _grid, beam_wedges, bin_segments
 from .camera import Camera
 from .progress import Progress
@@ -208,10 +209,11 @@ def records_on_device(ctx: Any, queue: Any, seg: Any, ks: KernelSource) -> Any:
         seg.start, seg.direction, seg.length, seg.radius, seg.power, seg.v0,
         seg.total_length, seg.beam_start)], np.int32(n), np.int32(ks.beam_stride),
         _upload(ctx, extra), np.int32(len(columns)), _upload(ctx, rows), out]
-    kern = _setup_kernels(ctx)[2]
-    kern.set_args(*args)
-    cl.enqueue_nd_range_kernel(queue, kern, (-(-n // 64) * 64,), (64,))
-    queue.finish()  # before the inputs' host memory (a CPU device's buffers) is let go
+    with _SETUP_LOCK:
+        kern = _setup_kernels(ctx)[2]
+        kern.set_args(*args)
+        cl.enqueue_nd_range_kernel(queue, kern, (-(-n // 64) * 64,), (64,))
+        queue.finish()  # before the inputs' host memory (a CPU device's buffers) is let go
     return out
 
 
@@ -573,7 +575,6 @@ def _tile_lists(seg: Any, camera: Camera, options: RenderOptions,
             len(seg.radius) * ntiles, 0)
 
 
-
 # work-items of device binning: enough for the device's cores to share the segments, few
 # enough that their per-tile counts (work-items x tiles) stay small; (segments per item at
 # least, items per compute unit at most) on a CPU, and on a GPU (many threads a unit)
@@ -598,6 +599,9 @@ def device_binning(ctx: Any, options: RenderOptions, ks: KernelSource, seg: Any)
 
 
 _SETUP_KERNELS: dict[Any, tuple[Any, Any, Any]] = {}
+# one set-up at a time: renders in other threads share these kernel objects (their
+# arguments are the kernel's state)
+_SETUP_LOCK = threading.Lock()
 
 
 def _setup_kernels(ctx: Any) -> tuple[Any, Any, Any]:
@@ -614,6 +618,11 @@ def _setup_kernels(ctx: Any) -> tuple[Any, Any, Any]:
         _SETUP_KERNELS[ctx] = tuple(cl.Kernel(prg, name) for name in (  # type: ignore[assignment]
             "bsl_bin_count", "bsl_bin_fill", "bsl_pack_records"))
     return _SETUP_KERNELS[ctx]
+
+
+def max_buffer_bytes(dev: Any) -> int:
+    """The largest buffer ``dev`` allocates."""
+    return int(dev.max_mem_alloc_size)
 
 
 def bin_on_device(ctx: Any, queue: Any, seg: Any, camera: Camera, tile: int,
@@ -656,25 +665,31 @@ def bin_on_device(ctx: Any, queue: Any, seg: Any, camera: Camera, tile: int,
         _upload(ctx, np.asarray(grid.tile_far if has_far else np.zeros(1), np.float64))]
     counts = np.empty((groups, ntiles), np.int32)
     counts_buf = cl.Buffer(ctx, mf.READ_WRITE, counts.nbytes)
-    count.set_args(*args, counts_buf)
-    cl.enqueue_nd_range_kernel(queue, count, (groups,), local)
-    cl.enqueue_copy(queue, counts, counts_buf)
-    queue.finish()
-    per_tile = counts.sum(axis=0, dtype=np.int64)
-    offsets = np.zeros(ntiles + 1, np.int64)
-    np.cumsum(per_tile, out=offsets[1:])
-    total = int(offsets[-1])
-    if total > np.iinfo(np.int32).max:
-        raise BeamslError(f"{total} beam-tile pairs exceed the int32 limit; use larger "
-                          f"tiles or fewer beams", "binning")
-    cursor = np.cumsum(counts, axis=0, dtype=np.int64)
-    cursor -= counts
-    cursor += offsets[None, :-1]
-    cl.enqueue_copy(queue, counts_buf, cursor.astype(np.int32))
-    items = cl.Buffer(ctx, mf.READ_WRITE, max(total, 1) * 4)
-    fill.set_args(*args, counts_buf, items)
-    cl.enqueue_nd_range_kernel(queue, fill, (groups,), local)
-    queue.finish()
+    with _SETUP_LOCK:
+        count.set_args(*args, counts_buf)
+        cl.enqueue_nd_range_kernel(queue, count, (groups,), local)
+        cl.enqueue_copy(queue, counts, counts_buf)
+        queue.finish()
+        per_tile = counts.sum(axis=0, dtype=np.int64)
+        offsets = np.zeros(ntiles + 1, np.int64)
+        np.cumsum(per_tile, out=offsets[1:])
+        total = int(offsets[-1])
+        if total > np.iinfo(np.int32).max:
+            raise BeamslError(f"{total} beam-tile pairs exceed the int32 limit; use larger "
+                              f"tiles or fewer beams", "binning")
+        if 4 * total > max_buffer_bytes(dev):
+            raise BeamslError(f"{total} beam-tile pairs need {format_bytes(4 * total)} in one "
+                              f"buffer; {dev.name} allows "
+                              f"{format_bytes(max_buffer_bytes(dev))}: use larger tiles or "
+                              f"fewer beams", "binning")
+        cursor = np.cumsum(counts, axis=0, dtype=np.int64)
+        cursor -= counts
+        cursor += offsets[None, :-1]
+        cl.enqueue_copy(queue, counts_buf, cursor.astype(np.int32))
+        items = cl.Buffer(ctx, mf.READ_WRITE, max(total, 1) * 4)
+        fill.set_args(*args, counts_buf, items)
+        cl.enqueue_nd_range_kernel(queue, fill, (groups,), local)
+        queue.finish()
     return offsets.astype(np.int32), items, total
 
 

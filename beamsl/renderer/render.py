@@ -74,6 +74,11 @@ def progressive_parts(beams: Beams, parts: int) -> tuple[Beams, Beams]:
     return beams.subset(first), beams.subset(~first)
 
 
+def estimate_image(part: np.ndarray, total: int, used: int) -> np.ndarray:
+    """The estimate of all ``total`` beams' image from the image of ``used`` of them."""
+    return part * np.asarray(total / max(used, 1), dtype=part.dtype)
+
+
 def render_progressive(shader: Shader, beams: Beams, camera: Camera,
                        medium: Medium | None = None, params: Mapping[str, Any] | None = None,
                        textures: Mapping[str, Any] | None = None,
@@ -92,8 +97,7 @@ def render_progressive(shader: Shader, beams: Beams, camera: Camera,
                               base_dir=base_dir)
     t0 = time.perf_counter()
     a = render(shader, first, camera, **kw)
-    scale = np.asarray(len(beams) / max(len(first), 1), dtype=a.image.dtype)
-    yield RenderResult(a.image * scale, {**a.stats, "estimate": True, "parts": int(parts),
+    yield RenderResult(estimate_image(a.image, len(beams), len(first)), {**a.stats, "estimate": True, "parts": int(parts),
                                          "beams_used": len(first),
                                          "wall_s": time.perf_counter() - t0})
     b = render(shader, rest, camera, **kw)
