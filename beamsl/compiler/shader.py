@@ -3,7 +3,6 @@ optimised body -> OpenCL C.  ``beamsl.compile`` returns a ``Shader``."""
 from __future__ import annotations
 
 import functools
-
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -13,7 +13,6 @@ import math
 import numbers
 from typing import Any, Iterator
 
-
 from ..base.images import FORMATS
 from ..compiler.opencl_kernel import BLOCKS
 from ..lang.shader_kinds import KERNEL_MODELS, PHASE_MODELS

@@ -320,17 +320,14 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
     W, H = camera.width, camera.height
     tmax = camera.ray_tmax() if camera.depth is not None else None
     t_b = time.perf_counter()
-    items_buf = None
     if device_binning(ctx, options, ks, seg):
         offsets, items_buf, pairs = bin_on_device(ctx, queue, seg, camera, options.tile,
                                                   tmax)
-        items, masks = np.zeros(1, np.int32), np.zeros(1, np.uint64)
-        fast_pairs, items_bytes = 0, 4 * pairs
+        masks, fast_pairs, items_bytes = np.zeros(1, np.uint64), 0, 4 * pairs
     else:
         offsets, items, masks, pairs, fast_pairs = _tile_lists(
-            seg, camera, options, tmax,
-            ks.block if ks.block_masks else None)
-        items_bytes = items.nbytes
+            seg, camera, options, tmax, ks.block if ks.block_masks else None)
+        items_buf, items_bytes = _upload(ctx, items), items.nbytes
     bin_s = time.perf_counter() - t_b
     # the kernel works in frame pixels (a crop's rays are its frame's): it runs the crop's
     # tiles of the frame's tile grid, into buffers spanning the frame's rows down to the crop's
@@ -356,7 +353,7 @@ def prepare(binding: Binding, beams: Beams, camera: Camera) -> tuple[Prepared, b
             "depth": _upload(ctx, tmax32.reshape(-1)),
             "packed": packed,
             "ids": _upload(ctx, ids), "offsets": _upload(ctx, offsets),
-            "items": items_buf if items_buf is not None else _upload(ctx, items),
+            "items": items_buf,
             "masks": _upload(ctx, masks),
             "lanes": cl.Buffer(ctx, mf.READ_WRITE, (len(offsets) - 1) * ks.items_per_tile * 4)}
     # the pre-pass writes its per-beam values into a working copy of the records; a kernel

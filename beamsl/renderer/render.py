@@ -87,7 +87,7 @@ def render_progressive(shader: Shader, beams: Beams, camera: Camera,
                        base_dir: str | os.PathLike[str] | None = None
                        ) -> Iterator[RenderResult]:
     """``render`` in two steps, for an interactive edit: first an estimate from every
-    ``parts``-th beam (its image times ``parts``; ``stats["estimate"]`` True), then the
+    ``parts``-th beam (``estimate_image``; ``stats["estimate"]`` True), then the
     whole image, that estimate's beams plus the rest's (the render of all beams, but for
     the order of float32 sums).  Each step's prepared render is kept (opencl.prepare), so
     the next edit reuses both."""
@@ -97,9 +97,9 @@ def render_progressive(shader: Shader, beams: Beams, camera: Camera,
                               base_dir=base_dir)
     t0 = time.perf_counter()
     a = render(shader, first, camera, **kw)
-    yield RenderResult(estimate_image(a.image, len(beams), len(first)), {**a.stats, "estimate": True, "parts": int(parts),
-                                         "beams_used": len(first),
-                                         "wall_s": time.perf_counter() - t0})
+    yield RenderResult(estimate_image(a.image, len(beams), len(first)),
+                       {**a.stats, "estimate": True, "parts": int(parts),
+                        "beams_used": len(first), "wall_s": time.perf_counter() - t0})
     b = render(shader, rest, camera, **kw)
     yield RenderResult(a.image + b.image,
                        {**b.stats, "estimate": False, "parts": int(parts),
